@@ -1,0 +1,31 @@
+"""Locate the data files shipped with jaxregolith.
+
+In a wheel, ``data/`` is installed as ``jaxregolith/_data``; in an editable install or a source
+checkout it is the repository's top-level ``data/`` folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parent
+
+
+def data_dir() -> Path:
+    """Return the folder holding the shipped data (tables, ground tests, virtual tests)."""
+    for candidate in (_PKG / "_data", _PKG.parents[1] / "data"):
+        if (candidate / "README.md").is_file():
+            return candidate
+    raise FileNotFoundError(
+        "jaxregolith's data folder was not found (looked in "
+        f"{_PKG / '_data'} and {_PKG.parents[1] / 'data'}); reinstall the package with "
+        "`pip install -e .` from a source checkout"
+    )
+
+
+def data_path(*parts: str) -> Path:
+    """Path of a shipped data file, e.g. ``data_path('tables', 'table1_model_parameters.csv')``."""
+    path = data_dir().joinpath(*parts)
+    if not path.exists():
+        raise FileNotFoundError(f"shipped data file {path} does not exist")
+    return path

@@ -1,0 +1,5 @@
+import sys
+
+from jaxregolith.cli import main
+
+sys.exit(main())
