@@ -115,7 +115,8 @@ def _reaction(model, soil, width, depth, rake, speed, gravity, rho):
 def _failure_angle(config, soil, tool, depth, rake, speed, gravity):
     phi = soil.friction_angle
     if config.failure_angle != "critical":
-        return jnp.broadcast_to(rule_angle(config.failure_angle, phi), jnp.shape(depth))
+        # Not broadcast to the points: a per-set scalar keeps its trigonometry per set.
+        return rule_angle(config.failure_angle, phi)
     lo, hi = critical_bracket(rake, phi, soil.external_friction_angle)
     lo, hi = jnp.broadcast_arrays(lo, hi, depth)[:2]
     depth_eff = jnp.maximum(depth, CRITICAL_MIN_DEPTH_M)
@@ -145,7 +146,14 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
     alpha = operation.entry_angle
     g = operation.gravity
     depth = kinematics.depth(theta, alpha, tool.radius)
-    rake = kinematics.rake_angle(theta, alpha, config.rake_law, config.rake_floor_deg)
+    if config.rake_law == "entry":
+        # beta = alpha along the whole sweep. Kept as the per-set scalar (not broadcast to the
+        # points) so that every function of the angles alone (cot beta, sin eta, ...) is computed
+        # once per parameter set and only the depth varies per point: this is what makes batched
+        # curves and their forward-mode gradients cheap. Broadcast in the returned Response.
+        rake = jnp.asarray(alpha)
+    else:
+        rake = kinematics.rake_angle(theta, alpha, config.rake_law, config.rake_floor_deg)
     speed = kinematics.tip_speed(operation.angular_speed, tool.radius)
     rho = _failure_angle(config, soil, tool, depth, rake, speed, g)
     reaction = _reaction(config.model, soil, tool.width, depth, rake, speed, g, rho)
@@ -161,11 +169,12 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
         t2 = lever(reaction.cohesion)
         t_adh = lever(reaction.adhesion)
         t_in = lever(reaction.inertia)
+    shape = jnp.shape(depth)
     return Response(
-        theta=jnp.broadcast_to(theta, jnp.shape(depth)),
+        theta=jnp.broadcast_to(theta, shape),
         depth=depth,
-        rake=rake,
-        failure_angle=rho,
+        rake=jnp.broadcast_to(rake, shape),
+        failure_angle=jnp.broadcast_to(rho, shape),
         torque=torque,
         t1=t1,
         t2=t2,
