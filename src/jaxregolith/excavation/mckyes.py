@@ -27,7 +27,8 @@ __all__ = ["force"]
 
 
 def force(soil, width, depth, rake, speed, gravity, failure_angle) -> Reaction:
-    """McKyes' P with its components [N]; arguments as for Swick--Perumpral's ``reaction``."""
+    """McKyes' P with its components [N]; arguments as for Swick--Perumpral's ``reaction`` (``rake``: beta
+    from any rake law, the default "entry" law giving beta = alpha)."""
     phi = soil.friction_angle
     delta = soil.external_friction_angle
     valid = wedge_valid(rake, phi, failure_angle, delta)

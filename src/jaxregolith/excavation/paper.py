@@ -40,7 +40,9 @@ def torque(soil, width, radius, depth, rake, gravity, failure_angle) -> PaperTor
     """Eqs 4-6: T = T1 (depth, density, gravity) + T2 (cohesion) [N m].
 
     Args: as :func:`jaxregolith.excavation.swick_perumpral.reaction`, plus ``radius`` (digging
-    radius L [m]). Out-of-domain points give NaN with zero gradient (same domain as Eq 1).
+    radius L [m]); ``rake`` is beta from whichever rake law the caller uses (the paper's reading,
+    the default "entry" law, is beta = alpha). Out-of-domain points give NaN with zero gradient
+    (same domain as Eq 1). Shapes broadcast; returns :class:`PaperTorque` [N m].
     """
     phi = soil.friction_angle
     delta = soil.external_friction_angle

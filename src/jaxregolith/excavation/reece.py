@@ -37,7 +37,8 @@ def n_factors(rake, friction_angle, failure_angle, external_friction_angle):
 
 
 def force(soil, width, depth, rake, gravity, failure_angle) -> Reaction:
-    """Reece's F with its components [N]; arguments as for Swick--Perumpral's ``reaction`` but
+    """Reece's F with its components [N]; arguments as for Swick--Perumpral's ``reaction`` (``rake``: beta
+    from any rake law, the default "entry" law giving beta = alpha) but
     without a speed (Reece has no inertia term: the ``inertia`` field is 0)."""
     phi = soil.friction_angle
     delta = soil.external_friction_angle

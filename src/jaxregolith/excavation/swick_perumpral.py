@@ -52,7 +52,8 @@ def reaction(soil, width, depth, rake, speed, gravity, failure_angle) -> Reactio
         C_a [Pa], q [kg/m^2]); leaves broadcast against ``depth``.
       width: tool width w [m].
       depth: tool depth d [m] (>= 0).
-      rake: rake angle beta [rad].
+      rake: rake angle beta [rad] (any rake law: the curve functions pass beta = alpha for the
+        default "entry" law, or the geometric law's beta(theta)).
       speed: tool speed v [m/s].
       gravity: g [m/s^2].
       failure_angle: failure-plane angle rho [rad].

@@ -78,6 +78,9 @@ class ModelConfig:
 class Response:
     """Model response at one or more sweep points (all arrays of the points' shape).
 
+    ``rake`` [rad] is the rake angle of the configuration's rake law (default ``"entry"``:
+    beta = alpha everywhere); ``failure_angle`` [rad] rho; ``theta`` [rad]; ``depth`` [m].
+
     ``torque`` [N m] is the model's drive torque. ``t1`` is its gravity-dependent part (weight and
     surcharge; for the paper model Eq 5) and ``t2`` its cohesion part (Eq 6); for the force models
     the adhesion and inertia parts make up the rest: torque = t1 + t2 + t_adhesion + t_inertia.
@@ -100,7 +103,9 @@ class Response:
 
 
 def mechanical_torque(force, rake, external_friction_angle, theta, radius):
-    """T = L F sin(beta + delta + theta) [N m] (see the module docstring)."""
+    """T = L F sin(beta + delta + theta) [N m] (see the module docstring).
+
+    ``rake`` is beta at each point, whichever rake law produced it (entry: beta = alpha)."""
     return radius * force * jnp.sin(rake + external_friction_angle + theta)
 
 
@@ -139,9 +144,17 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
         Their leaves are scalars (vmap for batches).
       theta: rotation angle(s) in [-alpha, alpha] [rad], any shape; depth is 0 outside.
 
-    Out-of-domain traced inputs (see :func:`jaxregolith.excavation.swick_perumpral.reaction`)
-    give NaN with zero gradient; :func:`jaxregolith.excavation.check_inputs` raises a clear
-    ``ValueError`` for concrete inputs instead.
+    Rake law: ``config.rake_law`` -- ``"entry"`` (default, beta = alpha at every theta) or
+    ``"geometric"`` (beta = sqrt(theta^2 + floor^2)). Depth d = L (cos theta - cos alpha), tip
+    speed v = omega L, failure angle from ``config.failure_angle``. The paper model's torque is
+    Eqs 4-6; the other models' is T = L F sin(beta + delta + theta) (module docstring).
+
+    Returns a :class:`Response`; every field has the shape of ``theta``.
+
+    Out-of-domain traced inputs (angles outside the wedge formulas' domain, see
+    :func:`jaxregolith.excavation.swick_perumpral.reaction`) give NaN with zero gradient;
+    :func:`jaxregolith.excavation.check_inputs` raises a clear ``ValueError`` for concrete
+    inputs instead.
     """
     alpha = operation.entry_angle
     g = operation.gravity
