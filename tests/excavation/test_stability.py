@@ -144,6 +144,19 @@ def test_operation_out_of_domain_raises(alpha_deg, g, message):
         check_inputs(ModelConfig(), params.soil_preset("medium"), params.shovel_preset(), _op(alpha_deg, g))
 
 
+def test_geometric_rake_law_near_90_deg_raises():
+    """sqrt(alpha^2 + floor^2) >= 90 deg for alpha >= 89.86 deg (floor 5 deg): no silent NaN."""
+    soil = replace(
+        params.soil_preset("medium"),
+        friction_angle=jnp.asarray(0.0),
+        external_friction_angle=jnp.asarray(0.0),
+    )
+    config = ModelConfig(rake_law="geometric")
+    check_inputs(config, soil, params.shovel_preset(), _op(89.8))  # still valid
+    with pytest.raises(ValueError, match=r"entry_angle = 89.9 deg is outside the valid range \(0, 89.86\) deg"):
+        check_inputs(config, soil, params.shovel_preset(), _op(89.9))
+
+
 def test_wedge_angle_out_of_domain_raises():
     soil = replace(
         params.soil_preset("medium"),

@@ -139,5 +139,15 @@ def check_inputs(config: ModelConfig, soil, tool, operation) -> None:
             f"(0, {math.degrees(limit):.1f}) deg: reduce the entry angle, friction_angle or "
             "external_friction_angle"
         )
-    if config.rake_law == "entry" and np.any(alpha >= 0.5 * math.pi):
-        raise ValueError("entry_angle must be below 90 deg with the entry rake law")
+    if np.any(beta_max >= 0.5 * math.pi):
+        # The rake must stay below 90 deg at every point. With the entry law beta = alpha (and
+        # Operation.validate already requires alpha < 90 deg); the geometric law's
+        # sqrt(alpha^2 + floor^2) reaches 90 deg before alpha does.
+        worst = float(np.max(alpha))
+        limit_deg = math.degrees(math.sqrt((0.5 * math.pi) ** 2 - math.radians(
+            config.rake_floor_deg if config.rake_law == "geometric" else 0.0) ** 2))
+        raise ValueError(
+            f"entry_angle = {math.degrees(worst):g} deg is outside the valid range "
+            f"(0, {limit_deg:.4g}) deg for the {config.rake_law} rake law (the rake angle must "
+            "stay below 90 deg)"
+        )
