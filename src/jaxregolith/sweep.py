@@ -95,8 +95,10 @@ class SweepResult:
 
 
 def _dtype_of(*trees):
-    leaves = [jnp.asarray(x) for t in trees for x in jax.tree_util.tree_leaves(t)]
-    return jnp.result_type(*leaves) if leaves else jax.dtypes.canonicalize_dtype(jnp.float64)
+    """The leaves' common float dtype; Python floats are weakly typed (they follow the arrays)."""
+    leaves = [x for t in trees for x in jax.tree_util.tree_leaves(t)]
+    dtype = jnp.result_type(*leaves) if leaves else jnp.float64
+    return jax.dtypes.canonicalize_dtype(dtype)
 
 
 def stack(sets: Sequence[tuple[Soil, Tool, Operation]], dtype=None) -> Cases:
