@@ -52,10 +52,13 @@ def test_batched_equals_one_at_a_time(config):
                        friction_angle=np.radians([21.0, 33.0]), gravity=[9.8, 1.633])
     res = sweep.evaluate(config, cases, 17)
     assert res.curves.torque.shape == (16, 17) and res.summary.work.shape == (16,)
-    for i in (0, 5, 10, 15):
-        c = cases.take(i)
+    @jax.jit
+    def single(c):
         curve = torque_curve(config, c.soil, c.tool, c.operation, 17)
-        s = summarize(curve, c.soil, c.tool, c.operation)
+        return curve, summarize(curve, c.soil, c.tool, c.operation)
+
+    for i in (0, 5, 10, 15):
+        curve, s = single(cases.take(i))
         np.testing.assert_allclose(res.curves.torque[i], curve.torque, rtol=1e-13, atol=1e-16)
         np.testing.assert_allclose(res.summary.peak_torque[i], s.peak_torque, rtol=1e-13)
         np.testing.assert_allclose(res.summary.work[i], s.work, rtol=1e-13)

@@ -2,6 +2,7 @@
 matches finite differences."""
 
 import math
+from functools import partial
 from dataclasses import replace
 
 import jax
@@ -29,8 +30,14 @@ def soil_at(c, phi_deg, gam, delta_deg):
 
 
 def critical_rho(model, soil, alpha, g=9.8, omega=1.0, theta=0.0):
-    op = params.Operation(jnp.asarray(alpha), jnp.asarray(omega), jnp.asarray(g))
-    out = response(ModelConfig(model=model, failure_angle="critical"), soil, TOOL, op, jnp.asarray(theta))
+    f = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
+    return _critical_rho(model, soil, f(alpha), f(g), f(omega), f(theta))
+
+
+@partial(jax.jit, static_argnums=0)
+def _critical_rho(model, soil, alpha, g, omega, theta):
+    op = params.Operation(alpha, omega, g)
+    out = response(ModelConfig(model=model, failure_angle="critical"), soil, TOOL, op, theta)
     return out.failure_angle, out.force, out.torque
 
 
@@ -47,8 +54,9 @@ def test_critical_angle_minimises_the_objective_on_a_dense_grid(model):
         speed = 1.0 * 0.205
         lo, hi = critical_bracket(rake, soil.friction_angle, soil.external_friction_angle)
         grid = jnp.linspace(float(lo), float(hi), 200001, dtype=jnp.float64)
-        vals = np.asarray(objective(model, soil, depth, rake, speed, jnp.asarray(9.8), grid))
-        best = float(objective(model, soil, depth, rake, speed, jnp.asarray(9.8), rho_star))
+        obj = jax.jit(lambda r: objective(model, soil, depth, rake, speed, jnp.asarray(9.8), r))
+        vals = np.asarray(obj(grid))
+        best = float(obj(jnp.broadcast_to(rho_star, (1,)))[0])
         assert best <= np.min(vals) * (1 + 1e-14)
         # and it is the grid's minimiser, to the grid spacing
         spacing = float(grid[1] - grid[0])

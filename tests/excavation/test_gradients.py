@@ -4,12 +4,13 @@ respect to cohesion, friction angle, density, external friction angle and entry 
 Matrix (chosen to keep the suite's run time modest; check_grads' cost is mostly XLA compiles):
 
 * every model, paper failure angle: orders 1 and 2;
-* every model, passive and critical failure angles: order 1 (the passive rule is the paper rule's
-  code path with another closed-form rho; the critical rule's implicit derivatives are checked to
-  second order for the paper model below, and against finite differences in
-  test_critical_angle.py);
-* the paper model, critical failure angle: order 2 (second derivatives through custom_root);
-* the geometric rake law: order 1 for the paper model and Swick-Perumpral.
+* every model, critical failure angle: order 1; the paper model: order 2 (second derivatives
+  through custom_root); the implicit derivative is also checked against finite differences in
+  test_critical_angle.py;
+* passive failure angle (the paper rule's code path with another closed-form rho): order 1 for
+  the paper model and Swick-Perumpral (whose code McKyes and Reece share in structure);
+* the geometric rake law: order 1 for Swick-Perumpral (its rake enters every term and the
+  mechanical lever arm).
 """
 
 import math
@@ -56,10 +57,15 @@ def test_check_grads_order_2_paper_failure_angle(model):
     check_grads(fn, ARGS, order=2, modes=("fwd", "rev"))
 
 
-@pytest.mark.parametrize("rule", ["passive", "critical"])
 @pytest.mark.parametrize("model", MODELS)
-def test_check_grads_order_1_other_failure_angles(model, rule):
-    fn = make_fn(ModelConfig(model=model, failure_angle=rule))
+def test_check_grads_order_1_critical_failure_angle(model):
+    fn = make_fn(ModelConfig(model=model, failure_angle="critical"))
+    check_grads(fn, ARGS, order=1, modes=("fwd", "rev"))
+
+
+@pytest.mark.parametrize("model", ["paper", "swick-perumpral"])
+def test_check_grads_order_1_passive_failure_angle(model):
+    fn = make_fn(ModelConfig(model=model, failure_angle="passive"))
     check_grads(fn, ARGS, order=1, modes=("fwd", "rev"))
 
 
@@ -70,11 +76,10 @@ def test_check_grads_order_2_critical_angle():
     check_grads(fn, ARGS, order=2, modes=("fwd", "rev"))
 
 
-@pytest.mark.parametrize("model,order", [("paper", 1), ("swick-perumpral", 1)])
-def test_check_grads_geometric_rake_law(model, order):
+def test_check_grads_geometric_rake_law():
     """The geometric law's regularised rake sqrt(theta^2 + floor^2) is smooth through theta = 0."""
-    fn = make_fn(ModelConfig(model=model, rake_law="geometric"))
-    check_grads(fn, ARGS, order=order, modes=("fwd", "rev"))
+    fn = make_fn(ModelConfig(model="swick-perumpral", rake_law="geometric"))
+    check_grads(fn, ARGS, order=1, modes=("fwd", "rev"))
 
 
 def test_gradient_is_not_trivially_zero():

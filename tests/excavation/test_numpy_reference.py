@@ -186,22 +186,22 @@ def test_mckyes_equals_swick_perumpral_on_same_failure_angle():
 @pytest.mark.parametrize("rule", ["paper", "passive", "critical"])
 def test_reece_equals_swick_perumpral_without_inertia(rule):
     rng = np.random.default_rng(2)
-    sp = ModelConfig(model="swick-perumpral", failure_angle=rule)
-    re = ModelConfig(model="reece", failure_angle=rule)
+    resp_sp = jax.jit(lambda *a: response(ModelConfig("swick-perumpral", rule), *a))
+    resp_re = jax.jit(lambda *a: response(ModelConfig("reece", rule), *a))
     for _ in range(3):
         p = random_params(rng)
         p["omega"] = 0.0  # no inertia: the two are the same equation
         soil, tool, op = to_pytrees(p)
         theta = jnp.asarray(rng.uniform(-p["alpha"], p["alpha"], 11))
-        a = response(sp, soil, tool, op, theta)
-        b = response(re, soil, tool, op, theta)
+        a = resp_sp(soil, tool, op, theta)
+        b = resp_re(soil, tool, op, theta)
         np.testing.assert_allclose(np.asarray(b.torque), np.asarray(a.torque), rtol=1e-10)
         np.testing.assert_allclose(np.asarray(b.force), np.asarray(a.force), rtol=1e-10)
         # ... and with inertia Reece is exactly SP minus its inertia term.
         p["omega"] = 2.0
         soil, tool, op = to_pytrees(p)
-        a = response(sp, soil, tool, op, theta)
-        b = response(re, soil, tool, op, theta)
+        a = resp_sp(soil, tool, op, theta)
+        b = resp_re(soil, tool, op, theta)
         if rule != "critical":  # the critical angle itself depends on the inertia term
             np.testing.assert_allclose(
                 np.asarray(b.torque), np.asarray(a.torque - a.t_inertia), rtol=1e-10

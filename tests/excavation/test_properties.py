@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxregolith import params
-from jaxregolith.excavation import MODELS, ModelConfig, paper, response, swick_perumpral
+from jaxregolith.excavation import MODELS, ModelConfig, mckyes, paper, reece, response, swick_perumpral
 
 SETTINGS = settings(max_examples=15, deadline=None, derandomize=True)
 
@@ -58,9 +58,17 @@ def test_monotone_in_depth(soil, alpha, g):
     beta = jnp.asarray(alpha)
     rho = 0.25 * math.pi + 0.5 * soil.friction_angle
     t = np.asarray(paper.torque(soil, tool.width, tool.radius, d, beta, jnp.asarray(g), rho).total)
-    f = np.asarray(swick_perumpral.reaction(soil, tool.width, d, beta, 0.0, jnp.asarray(g), rho).total)
-    assert np.all(np.diff(t) > 0) and np.all(np.diff(f) > 0)
-    half = np.asarray(curves(soil, alpha, g)[("paper", "paper")].torque)[:11]
+    g = jnp.asarray(g)
+    v = jnp.asarray(0.5)
+    forces = [
+        swick_perumpral.reaction(soil, tool.width, d, beta, v, g, rho).total,
+        mckyes.force(soil, tool.width, d, beta, v, g, rho).total,
+        reece.force(soil, tool.width, d, beta, g, rho).total,
+    ]
+    assert np.all(np.diff(t) > 0)
+    for f in forces:
+        assert np.all(np.diff(np.asarray(f)) > 0)
+    half = np.asarray(curves(soil, alpha, float(g))[("paper", "paper")].torque)[:11]
     assert np.all(np.diff(half) > 0)
 
 

@@ -57,11 +57,12 @@ EDGE_CASES = {
 }
 
 
-# Every configuration in float32 (the fragile precision); float64 for the entry rake law (the
-# geometric law's float64 path is the same code with more precision). Keeps the compile count down.
-EDGE_MATRIX = [(c, jnp.float32) for c in ALL_CONFIGS] + [
-    (c, jnp.float64) for c in ALL_CONFIGS if c.rake_law == "entry"
-]
+# Float32 (the fragile precision): every model and rule with the entry law, the paper and critical
+# rules with the geometric law; float64: the paper and critical rules with the entry law (the
+# passive rule is the paper rule's code path with another closed-form rho). Keeps compiles down.
+EDGE_MATRIX = [
+    (c, jnp.float32) for c in ALL_CONFIGS if c.rake_law == "entry" or c.failure_angle != "passive"
+] + [(c, jnp.float64) for c in ALL_CONFIGS if c.rake_law == "entry" and c.failure_angle != "passive"]
 
 
 def _cfg_id(c):
