@@ -3,7 +3,6 @@ matches finite differences."""
 
 import math
 from functools import partial
-from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
