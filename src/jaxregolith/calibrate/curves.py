@@ -1,0 +1,233 @@
+"""Torque curves as fitting data: one measured sweep, and several stacked for a joint fit.
+
+A :class:`TorqueCurve` holds one sweep in the library's units (radians, SI): the rotation angles
+``theta`` [rad], the measured torque [N m], and the operation it was measured under (entry angle,
+angular speed, gravity) and the tool. A :class:`CurveSet` stacks ``m`` curves of possibly
+different lengths into padded ``(m, n_max)`` arrays with a 0/1 ``mask`` so that a fit over several
+curves (different entry angles, soil states, gravities) is one array program: no Python loop over
+curves or samples runs inside the fit.
+
+Curves are read from the torque-curve CSV format of :mod:`jaxregolith.io.torque_csv` (the files
+``jaxregolith predict --csv`` writes) by :func:`load_curves`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxregolith import params
+from jaxregolith.io.torque_csv import TorqueCurveFile, read_torque_csv
+
+__all__ = [
+    "TorqueCurve",
+    "CurveSet",
+    "curve_from_file",
+    "load_curves",
+    "stack_curves",
+    "curve_labels",
+]
+
+
+def _f64():
+    return jax.dtypes.canonicalize_dtype(jnp.float64)
+
+
+@dataclass(frozen=True)
+class TorqueCurve:
+    """One torque curve, in library units (NumPy float64 arrays; radians).
+
+    Attributes:
+      theta: rotation angles [rad], shape ``(n,)``.
+      torque: measured drive torque [N m], shape ``(n,)``.
+      entry_angle: entry angle alpha [rad].
+      gravity: g [m/s^2].
+      angular_speed: omega [rad/s].
+      tool: the shovel (:class:`jaxregolith.params.Tool`, float leaves).
+      external_friction_angle: soil-tool friction delta [rad] the curve states (or Table 1's).
+      truth: soil parameters the curve was made with, if the file states them (library units:
+        ``cohesion`` Pa, ``friction_angle`` rad, ``density`` kg/m^3); empty for measured data.
+      label: a short name (the file name, or what the caller gives).
+    """
+
+    theta: np.ndarray
+    torque: np.ndarray
+    entry_angle: float
+    gravity: float
+    angular_speed: float
+    tool: params.Tool
+    external_friction_angle: float
+    truth: dict
+    label: str = ""
+
+    def __post_init__(self):
+        theta = np.asarray(self.theta, np.float64)
+        torque = np.asarray(self.torque, np.float64)
+        if theta.ndim != 1 or theta.shape != torque.shape:
+            raise ValueError(
+                f"curve {self.label!r}: theta and torque must be 1-D of one length, got shapes "
+                f"{theta.shape} and {torque.shape}"
+            )
+        if theta.size == 0:
+            raise ValueError(f"curve {self.label!r} has no samples")
+        for name, arr in (("theta", theta), ("torque", torque)):
+            if not np.all(np.isfinite(arr)):
+                i = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise ValueError(f"curve {self.label!r}: {name}[{i}] = {arr[i]} is not finite")
+        object.__setattr__(self, "theta", theta)
+        object.__setattr__(self, "torque", torque)
+        params.Operation(self.entry_angle, self.angular_speed, self.gravity).validate()
+        self.tool.validate()
+
+    @property
+    def n(self) -> int:
+        return int(self.theta.size)
+
+    @property
+    def operation(self) -> params.Operation:
+        return params.Operation(
+            entry_angle=self.entry_angle, angular_speed=self.angular_speed, gravity=self.gravity
+        )
+
+
+def curve_from_file(f: TorqueCurveFile, label: str | None = None) -> TorqueCurve:
+    """Convert a parsed torque-curve file (degrees, as stored) to a :class:`TorqueCurve`."""
+    md = f.metadata
+    default_tool = params.shovel_preset()
+    tool = params.Tool(
+        width=float(md.get("tool_width_m", float(default_tool.width))),
+        length=float(md.get("tool_length_m", float(default_tool.length))),
+        radius=float(md.get("tool_radius_m", float(default_tool.radius))),
+    )
+    delta_deg = md.get(
+        "external_friction_angle_deg",
+        math.degrees(float(params.soil_preset("medium").external_friction_angle)),
+    )
+    truth = {}
+    if "cohesion_Pa" in md:
+        truth["cohesion"] = md["cohesion_Pa"]
+    if "friction_angle_deg" in md:
+        truth["friction_angle"] = math.radians(md["friction_angle_deg"])
+    if "density_kg_m3" in md:
+        truth["density"] = md["density_kg_m3"]
+    where = f"{f.path}" if f.path is not None else "torque curve"
+    try:
+        return TorqueCurve(
+            theta=np.radians(f.rotation_deg),
+            torque=f.torque_Nm,
+            entry_angle=math.radians(md["entry_angle_deg"]),
+            gravity=float(md["gravity_m_s2"]),
+            angular_speed=math.radians(md.get("angular_speed_deg_s", 10.0)),
+            tool=tool,
+            external_friction_angle=math.radians(delta_deg),
+            truth=truth,
+            label=label if label is not None else (f.path.name if f.path is not None else ""),
+        )
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def load_curves(paths: Sequence[str | Path]) -> list[TorqueCurve]:
+    """Read torque-curve CSV files (schema 1 of :mod:`jaxregolith.io.torque_csv`).
+
+    Raises :class:`~jaxregolith.io.torque_csv.TorqueCurveFormatError` (a ``ValueError``) naming the
+    file, line and column of anything malformed, and ``ValueError`` if no path is given.
+    """
+    if len(paths) == 0:
+        raise ValueError("no torque-curve files given")
+    return [curve_from_file(read_torque_csv(p)) for p in paths]
+
+
+def curve_labels(curves: Sequence[TorqueCurve]) -> list[str]:
+    """A human label per curve: ``label (alpha = 30 deg, g = 9.8 m/s^2)``."""
+    return [
+        f"{c.label or f'curve {i}'} (alpha = {math.degrees(c.entry_angle):g} deg, "
+        f"g = {c.gravity:g} m/s^2)"
+        for i, c in enumerate(curves)
+    ]
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CurveSet:
+    """``m`` curves stacked and padded to ``n_max`` samples (a pytree of arrays; jit/vmap-able).
+
+    Attributes:
+      theta, torque, mask: ``(m, n_max)``; ``mask`` is 1 on real samples and 0 on padding (padding
+        has theta = 0 and torque = 0 and is excluded from every sum).
+      entry_angle, gravity, angular_speed: ``(m,)`` [rad, m/s^2, rad/s].
+      tool: :class:`~jaxregolith.params.Tool` with ``(m,)`` leaves.
+    """
+
+    theta: jax.Array
+    torque: jax.Array
+    mask: jax.Array
+    entry_angle: jax.Array
+    gravity: jax.Array
+    angular_speed: jax.Array
+    tool: params.Tool
+
+    @property
+    def n_curves(self) -> int:
+        return int(self.theta.shape[-2])
+
+    @property
+    def n_samples(self):
+        """Number of real (unpadded) samples, summed over curves."""
+        return jnp.sum(self.mask, axis=(-2, -1))
+
+    def with_torque(self, torque) -> "CurveSet":
+        """The same design with other torque values (e.g. noisy replicates, shape ``(m, n_max)``)."""
+        return CurveSet(
+            theta=self.theta,
+            torque=jnp.asarray(torque, self.theta.dtype) * self.mask,
+            mask=self.mask,
+            entry_angle=self.entry_angle,
+            gravity=self.gravity,
+            angular_speed=self.angular_speed,
+            tool=self.tool,
+        )
+
+
+def stack_curves(curves: Sequence[TorqueCurve], pad_to: int | None = None, dtype=None) -> CurveSet:
+    """Stack curves into a padded :class:`CurveSet` (float64 when x64 is enabled).
+
+    ``pad_to`` fixes ``n_max`` (so that data sets of different lengths share one compiled fit);
+    it must be at least the longest curve.
+    """
+    if len(curves) == 0:
+        raise ValueError("no torque curves to fit")
+    dtype = dtype or _f64()
+    n_max = max(c.n for c in curves)
+    if pad_to is not None:
+        if pad_to < n_max:
+            raise ValueError(f"pad_to = {pad_to} is outside the valid range [{n_max}, inf)")
+        n_max = pad_to
+    m = len(curves)
+    theta = np.zeros((m, n_max))
+    torque = np.zeros((m, n_max))
+    mask = np.zeros((m, n_max))
+    for i, c in enumerate(curves):  # Python time, once per data set (not in the fit)
+        theta[i, : c.n] = c.theta
+        torque[i, : c.n] = c.torque
+        mask[i, : c.n] = 1.0
+    arr = lambda x: jnp.asarray(np.asarray(x, np.float64), dtype)  # noqa: E731
+    return CurveSet(
+        theta=arr(theta),
+        torque=arr(torque),
+        mask=arr(mask),
+        entry_angle=arr([c.entry_angle for c in curves]),
+        gravity=arr([c.gravity for c in curves]),
+        angular_speed=arr([c.angular_speed for c in curves]),
+        tool=params.Tool(
+            width=arr([float(c.tool.width) for c in curves]),
+            length=arr([float(c.tool.length) for c in curves]),
+            radius=arr([float(c.tool.radius) for c in curves]),
+        ),
+    )

@@ -1,0 +1,285 @@
+"""The least-squares problem: which soil parameters are free, their bounds, and the residuals.
+
+Free parameters are any subset of :data:`PARAMETERS` = (cohesion [Pa], friction_angle [rad inside,
+deg at the edges], density [kg/m^3]); the others are held at given values. Each free parameter
+``p`` in its physical bounds ``[lo, hi]`` is mapped to an unconstrained, order-one coordinate
+
+    z = (p - lo) / (hi - lo) in (0, 1),     u = logit(z),     p = lo + (hi - lo) sigmoid(u)
+
+so every solver works on ``u`` without constraints and never leaves the bounds (the bounds
+themselves are never reached, which is what keeps the wedge formulas defined). The residual is
+
+    r_ij = mask_ij (T_model(theta_ij; p, curve i) - T_ij) / s,
+
+with ``s`` the data's RMS torque (a constant: the minimiser does not depend on it), so the loss
+0.5 sum r^2 is order one whatever the torque scale. Uncertainty is reported in physical units
+from the unscaled residuals (see :mod:`jaxregolith.calibrate.uncertainty`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxregolith import params
+from jaxregolith.excavation import ModelConfig, response
+from jaxregolith.excavation._safe import ANGLE_MARGIN
+from jaxregolith.calibrate.curves import CurveSet, TorqueCurve
+
+__all__ = [
+    "PARAMETERS",
+    "UNITS",
+    "DEFAULT_BOUNDS",
+    "FitSpec",
+    "Problem",
+    "parse_free",
+    "make_problem",
+    "to_internal",
+    "to_display",
+    "to_physical",
+    "to_unconstrained",
+    "soil_of",
+    "model_torque",
+    "residuals",
+]
+
+PARAMETERS = ("cohesion", "friction_angle", "density")
+# Units shown to users (CLI, JSON, plots); friction_angle is radians inside the library.
+UNITS = {"cohesion": "Pa", "friction_angle": "deg", "density": "kg/m^3"}
+# Physical bounds in display units: wider than Table 1's ranges (200-1350 Pa, 20-35 deg,
+# 1000-1500 kg/m^3) so that a fit is not pinned by them; the friction bound is tightened further
+# where the wedge formula would leave its domain (see make_problem).
+DEFAULT_BOUNDS = {
+    "cohesion": (0.0, 5000.0),
+    "friction_angle": (5.0, 42.0),
+    "density": (500.0, 2500.0),
+}
+
+
+def to_internal(name: str, value):
+    """Display units (deg for friction_angle) -> library units (rad)."""
+    return math.radians(value) if name == "friction_angle" else float(value)
+
+
+def to_display(name: str, value):
+    """Library units -> display units (works on floats and arrays)."""
+    return np.degrees(value) if name == "friction_angle" else value
+
+
+def parse_free(free: str | Sequence[str]) -> tuple[str, ...]:
+    """``"cohesion,density"`` or a sequence of names -> canonical tuple in :data:`PARAMETERS` order.
+
+    Raises ``ValueError`` for an unknown or repeated name, or an empty selection.
+    """
+    names = [s.strip() for s in free.split(",")] if isinstance(free, str) else list(free)
+    names = [n for n in names if n]
+    if not names:
+        raise ValueError(f"no parameter to fit; choose a subset of {', '.join(PARAMETERS)}")
+    for n in names:
+        if n not in PARAMETERS:
+            raise ValueError(f"unknown parameter {n!r}; choose a subset of {', '.join(PARAMETERS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"parameter listed twice in {', '.join(names)}")
+    return tuple(n for n in PARAMETERS if n in names)
+
+
+@dataclass(frozen=True)
+class FitSpec:
+    """Static (hashable) part of a fit: the model and which parameters are free."""
+
+    free: tuple[str, ...]
+    config: ModelConfig = ModelConfig()
+
+    def __post_init__(self):
+        if parse_free(self.free) != tuple(self.free):
+            raise ValueError(f"free parameters must be in the order {PARAMETERS}, got {self.free}")
+
+    @property
+    def k(self) -> int:
+        return len(self.free)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Problem:
+    """Traced part of a fit: the fixed soil values and the bounds of the free ones.
+
+    Attributes:
+      base_soil: :class:`~jaxregolith.params.Soil` holding the fixed values (its free fields are
+        placeholders, overwritten by the fitted values).
+      lo, hi: ``(k,)`` bounds of the free parameters in library units (rad for friction_angle).
+    """
+
+    base_soil: params.Soil
+    lo: jax.Array
+    hi: jax.Array
+
+
+def _max_friction(curves: Sequence[TorqueCurve], config: ModelConfig, delta: float) -> float:
+    """Largest friction angle [rad] for which the wedge angle eta stays 1 deg inside its domain on
+    every curve (eta = beta + phi + rho(phi) + delta < 180 deg - margin)."""
+    beta = max(c.entry_angle for c in curves)
+    if config.rake_law == "geometric":
+        beta = math.hypot(beta, math.radians(config.rake_floor_deg))
+    room = math.pi - ANGLE_MARGIN - math.radians(1.0) - beta - delta
+    if config.failure_angle == "paper":  # rho = 45 + phi/2
+        return (room - math.pi / 4) / 1.5
+    if config.failure_angle == "passive":  # rho = 45 - phi/2
+        return (room - math.pi / 4) / 0.5
+    return room - 4.0 * ANGLE_MARGIN
+
+
+def make_problem(
+    curves: Sequence[TorqueCurve],
+    free: str | Sequence[str],
+    config: ModelConfig = ModelConfig(),
+    fixed: Mapping[str, float] | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    dtype=None,
+) -> tuple[FitSpec, Problem]:
+    """Check a fit's configuration and build its static :class:`FitSpec` and traced :class:`Problem`.
+
+    Args:
+      curves: the data (their soil-tool friction angles must agree: it is one soil).
+      free: names of the fitted parameters (see :func:`parse_free`).
+      config: the excavation model.
+      fixed: values of the parameters that are not fitted, in display units (Pa, deg, kg/m^3);
+        default: JLU-6 ``medium`` (Tables 2-3). Also accepts ``adhesion`` [Pa], ``surcharge``
+        [kg/m^2].
+      bounds: ``name -> (lo, hi)`` in display units for free parameters; default
+        :data:`DEFAULT_BOUNDS` (the friction bound tightened to keep the wedge defined).
+
+    Raises ``ValueError`` naming the parameter, value and valid range for bad bounds or values.
+    """
+    free_t = parse_free(free)
+    spec = FitSpec(free=free_t, config=config)
+    dtype = dtype or jax.dtypes.canonicalize_dtype(jnp.float64)
+    deltas = {round(c.external_friction_angle, 12) for c in curves}
+    if len(deltas) != 1:
+        raise ValueError(
+            "the curves state different soil-tool friction angles "
+            f"({', '.join(f'{math.degrees(d):g}' for d in sorted(deltas))} deg); one fit is one soil"
+        )
+    delta = curves[0].external_friction_angle
+    phi_max = _max_friction(curves, config, delta)
+
+    base = params.soil_preset("medium")
+    values = {
+        "cohesion": float(base.cohesion),
+        "friction_angle": float(base.friction_angle),
+        "density": float(base.density),
+        "adhesion": 0.0,
+        "surcharge": 0.0,
+    }
+    allowed_fixed = set(PARAMETERS) | {"adhesion", "surcharge"}
+    for name, value in (fixed or {}).items():
+        if name not in allowed_fixed:
+            raise ValueError(
+                f"unknown fixed parameter {name!r}; choose from {', '.join(sorted(allowed_fixed))}"
+            )
+        values[name] = to_internal(name, value)
+    soil = params.Soil(
+        cohesion=values["cohesion"],
+        friction_angle=values["friction_angle"],
+        density=values["density"],
+        external_friction_angle=delta,
+        adhesion=values["adhesion"],
+        surcharge=values["surcharge"],
+    )
+    soil.validate()
+    if "friction_angle" not in free_t and values["friction_angle"] > phi_max:
+        raise ValueError(
+            f"friction_angle = {math.degrees(values['friction_angle']):g} deg is outside the valid "
+            f"range [0, {math.degrees(phi_max):.2f}] deg for these curves (the wedge angle would "
+            "reach 180 deg)"
+        )
+
+    bounds = dict(bounds or {})
+    for name in bounds:
+        if name not in PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r} in bounds; choose from {PARAMETERS}")
+        if name not in free_t:
+            raise ValueError(f"bounds given for {name!r}, which is not fitted (fitted: {free_t})")
+    lo, hi = [], []
+    for name in free_t:
+        user = name in bounds
+        b_lo, b_hi = (float(v) for v in bounds.get(name, DEFAULT_BOUNDS[name]))
+        if not (math.isfinite(b_lo) and math.isfinite(b_hi) and b_lo < b_hi):
+            raise ValueError(f"bounds of {name} = ({b_lo:g}, {b_hi:g}) {UNITS[name]}: need lo < hi")
+        d_lo, d_hi = DEFAULT_BOUNDS[name]
+        phys_lo = {"cohesion": 0.0, "friction_angle": 0.0, "density": 0.0}[name]
+        if b_lo < phys_lo:
+            raise ValueError(
+                f"lower bound of {name} = {b_lo:g} {UNITS[name]} is outside the valid range "
+                f"[{phys_lo:g}, inf) {UNITS[name]}"
+            )
+        if name == "density" and b_lo <= 0.0:
+            raise ValueError("lower bound of density = 0 kg/m^3 must be positive")
+        if name == "friction_angle":
+            lim = math.degrees(phi_max)
+            if b_hi > lim:
+                if user:
+                    raise ValueError(
+                        f"upper bound of friction_angle = {b_hi:g} deg is outside the valid range "
+                        f"(0, {lim:.2f}] deg for these curves (entry angle up to "
+                        f"{max(math.degrees(c.entry_angle) for c in curves):g} deg, "
+                        f"delta = {math.degrees(delta):g} deg: the wedge angle would reach 180 deg)"
+                    )
+                b_hi = lim
+            if b_lo >= b_hi:
+                raise ValueError(f"bounds of friction_angle = ({b_lo:g}, {b_hi:g}) deg: need lo < hi")
+        lo.append(to_internal(name, b_lo))
+        hi.append(to_internal(name, b_hi))
+    problem = Problem(
+        base_soil=soil.astype(dtype),
+        lo=jnp.asarray(lo, dtype),
+        hi=jnp.asarray(hi, dtype),
+    )
+    return spec, problem
+
+
+def to_physical(u, lo, hi):
+    """Unconstrained ``u`` -> physical ``p = lo + (hi - lo) sigmoid(u)`` (library units)."""
+    return lo + (hi - lo) * jax.nn.sigmoid(u)
+
+
+def to_unconstrained(p, lo, hi):
+    """Physical ``p`` (strictly inside the bounds) -> ``u = logit((p - lo)/(hi - lo))``."""
+    z = (p - lo) / (hi - lo)
+    return jnp.log(z) - jnp.log1p(-z)
+
+
+def soil_of(spec: FitSpec, problem: Problem, p) -> params.Soil:
+    """The soil with the free parameters set to ``p`` (``(k,)``, library units)."""
+    return replace(problem.base_soil, **{name: p[i] for i, name in enumerate(spec.free)})
+
+
+def model_torque(config: ModelConfig, soil: params.Soil, curves: CurveSet):
+    """Model torque [N m] at every sample of every curve, shape ``(m, n_max)`` (padding included)."""
+
+    def one(theta, alpha, omega, g, tool):
+        op = params.Operation(entry_angle=alpha, angular_speed=omega, gravity=g)
+        return response(config, soil, tool, op, theta).torque
+
+    return jax.vmap(one)(
+        curves.theta, curves.entry_angle, curves.angular_speed, curves.gravity, curves.tool
+    )
+
+
+def residuals(spec: FitSpec, problem: Problem, curves: CurveSet, p):
+    """Unscaled residuals ``mask * (T_model - T_data)`` [N m], flattened to ``(m * n_max,)``."""
+    t = model_torque(spec.config, soil_of(spec, problem, p), curves)
+    r = jnp.where(curves.mask > 0, t - curves.torque, 0.0)
+    return r.reshape(-1)
+
+
+def torque_scale(curves: CurveSet):
+    """RMS of the measured torque over real samples [N m] (constant scale of the residuals)."""
+    n = jnp.maximum(curves.n_samples, 1.0)
+    rms = jnp.sqrt(jnp.sum(curves.mask * curves.torque**2) / n)
+    return jax.lax.stop_gradient(jnp.where(rms > 0, rms, 1.0))
