@@ -18,8 +18,9 @@ __all__ = ["levenberg_marquardt"]
 def levenberg_marquardt(res_fn, u0, data, *, max_iter: int, tol: float):
     """Minimise 0.5 ||res_fn(u, data)||^2 with jaxopt.LevenbergMarquardt.
 
-    Differentiable with respect to ``data`` by jaxopt's implicit differentiation (the optimality
-    condition J^T r = 0). Returns ``(u, iterations, converged)``.
+    Returns ``(u, iterations, converged)``. jaxopt's own implicit differentiation is off: the fit
+    attaches one implicit-function step for every solver alike
+    (:func:`jaxregolith.calibrate.solvers.implicit_solution`).
     """
     with jax.numpy_dtype_promotion("standard"):
         solver = jaxopt.LevenbergMarquardt(
@@ -28,7 +29,7 @@ def levenberg_marquardt(res_fn, u0, data, *, max_iter: int, tol: float):
             tol=tol,
             xtol=tol,
             gtol=tol,
-            implicit_diff=True,
+            implicit_diff=False,
             jit=True,
         )
         sol, state = solver.run(u0, data)

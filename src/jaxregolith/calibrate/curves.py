@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import params
+from jaxregolith.excavation import kinematics
 from jaxregolith.io.torque_csv import TorqueCurveFile, read_torque_csv
 
 __all__ = [
@@ -163,6 +164,9 @@ class CurveSet:
         has theta = 0 and torque = 0 and is excluded from every sum).
       entry_angle, gravity, angular_speed: ``(m,)`` [rad, m/s^2, rad/s].
       tool: :class:`~jaxregolith.params.Tool` with ``(m,)`` leaves.
+      depth: ``(m, n_max)`` tool depth d(theta) [m] of each sample
+        (:func:`jaxregolith.excavation.kinematics.depth`), computed once when stacking: it does not
+        depend on the soil, so the fit's inner loop does not recompute it.
     """
 
     theta: jax.Array
@@ -172,6 +176,7 @@ class CurveSet:
     gravity: jax.Array
     angular_speed: jax.Array
     tool: params.Tool
+    depth: jax.Array
 
     @property
     def n_curves(self) -> int:
@@ -192,6 +197,7 @@ class CurveSet:
             gravity=self.gravity,
             angular_speed=self.angular_speed,
             tool=self.tool,
+            depth=self.depth,
         )
 
 
@@ -218,6 +224,9 @@ def stack_curves(curves: Sequence[TorqueCurve], pad_to: int | None = None, dtype
         torque[i, : c.n] = c.torque
         mask[i, : c.n] = 1.0
     arr = lambda x: jnp.asarray(np.asarray(x, np.float64), dtype)  # noqa: E731
+    alpha = arr([c.entry_angle for c in curves])
+    radius = arr([float(c.tool.radius) for c in curves])
+    depth = kinematics.depth(arr(theta), alpha[:, None], radius[:, None]) * arr(mask)
     return CurveSet(
         theta=arr(theta),
         torque=arr(torque),
@@ -228,6 +237,7 @@ def stack_curves(curves: Sequence[TorqueCurve], pad_to: int | None = None, dtype
         tool=params.Tool(
             width=arr([float(c.tool.width) for c in curves]),
             length=arr([float(c.tool.length) for c in curves]),
-            radius=arr([float(c.tool.radius) for c in curves]),
+            radius=radius,
         ),
+        depth=depth,
     )

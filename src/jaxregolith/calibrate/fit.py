@@ -38,6 +38,7 @@ from jaxregolith.calibrate.problem import (
     Problem,
     make_problem,
     residuals,
+    residuals_and_normal,
     soil_of,
     to_display,
     to_physical,
@@ -102,6 +103,22 @@ def _scaled_residual_fn(spec: FitSpec):
     return res_fn
 
 
+def _scaled_normal_fn(spec: FitSpec):
+    """(cost, A_u, g_u) on the scaled residuals in u, by the chain rule dp/du = (hi - lo) s (1 - s):
+    A_u = D A_p D / scale^2, g_u = D g_p / scale^2 with D = diag(dp/du)."""
+
+    def normal_fn(u, data):
+        problem, curves = data
+        p = to_physical(u, problem.lo, problem.hi)
+        r, a, g = residuals_and_normal(spec, problem, curves, p)
+        s = jax.nn.sigmoid(u)
+        scale = torque_scale(curves)
+        dd = (problem.hi - problem.lo) * s * (1.0 - s) / scale
+        return 0.5 * jnp.sum(r * r) / (scale * scale), a * jnp.outer(dd, dd), g * dd / scale
+
+    return normal_fn
+
+
 def loss(spec: FitSpec, problem: Problem, curves: CurveSet, u):
     """The fit's objective 0.5 ||r(u)||^2 on the scaled residuals (differentiable in u and data)."""
     r = _scaled_residual_fn(spec)(u, (problem, curves))
@@ -115,16 +132,18 @@ def _design_u(k: int, n_starts: int, dtype):
 
 def _core(spec, solver, options, problem, curves, u_starts):
     res_fn = _scaled_residual_fn(spec)
+    normal_fn = _scaled_normal_fn(spec)
     data = (problem, curves)
-    us, its, oks = jax.vmap(lambda u0: solvers.solve(solver, res_fn, u0, data, options))(u_starts)
-    costs = jax.vmap(lambda u: 0.5 * jnp.sum(res_fn(u, data) ** 2))(us)
+    data_ng = jax.lax.stop_gradient(data)
+    us, its, oks = jax.vmap(
+        lambda u0: solvers.solve(solver, res_fn, u0, data_ng, options, normal_fn=normal_fn)
+    )(u_starts)
+    costs = jax.vmap(lambda u: 0.5 * jnp.sum(res_fn(u, data_ng) ** 2))(us)
     costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
     best = jnp.argmin(costs)
-    u = us[best]
+    u = solvers.implicit_solution(res_fn, us[best], data)
     p = to_physical(u, problem.lo, problem.hi)
-    r_fn = lambda q: residuals(spec, problem, curves, q)  # noqa: E731
-    r = r_fn(p)
-    jac = jax.jacfwd(r_fn)(p)
+    r, a, _ = residuals_and_normal(spec, problem, curves, p)
     n = curves.n_samples
     rss = jnp.sum(r * r)
     return FitArrays(
@@ -136,7 +155,7 @@ def _core(spec, solver, options, problem, curves, u_starts):
         iterations=its[best],
         converged=oks[best] & jnp.isfinite(costs[best]),
         start_costs=costs,
-        uncertainty=gauss_newton(jac, r, n),
+        uncertainty=gauss_newton(a, r, n),
     )
 
 

@@ -27,7 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import params
-from jaxregolith.excavation import ModelConfig, response
+from jaxregolith.excavation import ModelConfig, kinematics, paper, response
+from jaxregolith.excavation.failure_angle import rule_angle
 from jaxregolith.excavation._safe import ANGLE_MARGIN
 from jaxregolith.calibrate.curves import CurveSet, TorqueCurve
 
@@ -45,7 +46,10 @@ __all__ = [
     "to_unconstrained",
     "soil_of",
     "model_torque",
+    "separable_depth_law",
     "residuals",
+    "residuals_and_normal",
+    "torque_scale",
 ]
 
 PARAMETERS = ("cohesion", "friction_angle", "density")
@@ -259,8 +263,46 @@ def soil_of(spec: FitSpec, problem: Problem, p) -> params.Soil:
     return replace(problem.base_soil, **{name: p[i] for i, name in enumerate(spec.free)})
 
 
+def _unit_depth_coefficients(config, soil, curves):
+    """Eqs 4-6 at unit depth per curve: (T1(d=1), T2(d=1)), each ``(m,)`` [N m / m^2, N m / m]."""
+
+    def coeffs(alpha, g, tool):
+        rho = rule_angle(config.failure_angle, soil.friction_angle)
+        pt = paper.torque(soil, tool.width, tool.radius, jnp.ones_like(alpha), alpha, g, rho)
+        return pt.t1, pt.t2
+
+    return jax.vmap(coeffs)(curves.entry_angle, curves.gravity, curves.tool)
+
+
+def _depth(curves):
+    return curves.depth
+
+
+def separable_depth_law(config: ModelConfig) -> bool:
+    """True when the model's torque along a sweep is ``T(theta) = T1(d=1) d^2 + T2(d=1) d`` with
+    d = d(theta) and per-curve coefficients: the paper's model (Eqs 4-6: T1 oc d^2, T2 oc d) with
+    the entry rake law (beta = alpha) and a closed-form failure-angle rule (rho depends on phi
+    only). :func:`model_torque` then evaluates Eqs 4-6 once per curve instead of once per sample."""
+    return (
+        config.model == "paper"
+        and config.rake_law == "entry"
+        and config.failure_angle in ("paper", "passive")
+    )
+
+
 def model_torque(config: ModelConfig, soil: params.Soil, curves: CurveSet):
-    """Model torque [N m] at every sample of every curve, shape ``(m, n_max)`` (padding included)."""
+    """Model torque [N m] at every sample of every curve, shape ``(m, n_max)`` (padding included).
+
+    For the configurations of :func:`separable_depth_law` the library's own
+    :func:`jaxregolith.excavation.paper.torque` is evaluated at unit depth once per curve and
+    scaled by d^2 (T1) and d (T2) per sample -- the same values as
+    :func:`jaxregolith.excavation.response` (tested to 1e-12), two orders of magnitude fewer
+    transcendental functions. Other configurations call ``response`` per sample.
+    """
+    if separable_depth_law(config):
+        t1, t2 = _unit_depth_coefficients(config, soil, curves)
+        d = _depth(curves)
+        return (t1[:, None] * d + t2[:, None]) * d
 
     def one(theta, alpha, omega, g, tool):
         op = params.Operation(entry_angle=alpha, angular_speed=omega, gravity=g)
@@ -276,6 +318,49 @@ def residuals(spec: FitSpec, problem: Problem, curves: CurveSet, p):
     t = model_torque(spec.config, soil_of(spec, problem, p), curves)
     r = jnp.where(curves.mask > 0, t - curves.torque, 0.0)
     return r.reshape(-1)
+
+
+def residuals_and_normal(spec: FitSpec, problem: Problem, curves: CurveSet, p):
+    """Residuals ``r`` ``(N,)`` [N m] (as :func:`residuals`) with the Gauss-Newton normal matrix
+    ``A = J^T J`` ``(k, k)`` and gradient ``g = J^T r`` ``(k,)``, J = dr/dp.
+
+    For :func:`separable_depth_law` configurations r_ij = T1_i d_ij^2 + T2_i d_ij - T_ij, so with
+    the per-curve depth moments S_q = sum_j d_ij^q and the coefficients' k-column Jacobians
+    a_i = dT1_i/dp, b_i = dT2_i/dp (forward mode on m scalars):
+
+        A = sum_i S4 a a^T + S3 (a b^T + b a^T) + S2 b b^T,
+        g = sum_i a (sum_j d^2 r) + b (sum_j d r),
+
+    exact, without forming the ``(N, k)`` Jacobian (which is what makes batched fits fast).
+    Otherwise J is ``jax.jacfwd`` of :func:`residuals`.
+    """
+    if separable_depth_law(spec.config):
+
+        def coef(q):
+            t = _unit_depth_coefficients(spec.config, soil_of(spec, problem, q), curves)
+            return t, t
+
+        (a, b), (t1, t2) = jax.jacfwd(coef, has_aux=True)(p)  # (m, k) and (m,)
+        d = _depth(curves)
+        d2 = d * d
+        valid = curves.mask > 0
+        r = jnp.where(valid, t1[:, None] * d2 + t2[:, None] * d - curves.torque, 0.0)
+        s2 = jnp.sum(d2, axis=-1)
+        s3 = jnp.sum(d2 * d, axis=-1)
+        s4 = jnp.sum(d2 * d2, axis=-1)
+        q2 = jnp.sum(d2 * r, axis=-1)
+        q1 = jnp.sum(d * r, axis=-1)
+        ab = jnp.einsum("mi,mj,m->ij", a, b, s3)
+        amat = jnp.einsum("mi,mj,m->ij", a, a, s4) + ab + ab.T + jnp.einsum("mi,mj,m->ij", b, b, s2)
+        g = a.T @ q2 + b.T @ q1
+        return r.reshape(-1), amat, g
+
+    def f(q):
+        r = residuals(spec, problem, curves, q)
+        return r, r
+
+    jac, r = jax.jacfwd(f, has_aux=True)(p)
+    return r, jac.T @ jac, jac.T @ r
 
 
 def torque_scale(curves: CurveSet):

@@ -6,14 +6,16 @@ multi-start design (vmapped) and keeps the best. Choices (the ``solver`` argumen
 
 * ``"lm"`` (default) -- a Levenberg-Marquardt written here in pure JAX (``lax.while_loop``, one
   forward-mode Jacobian per iteration, a k x k solve with k <= 3 free parameters). It is the
-  fastest path, in particular for batched (vmapped) fits; differentiable with respect to the data
-  by the implicit function theorem (``lax.custom_root`` on the gradient of the loss), not by
-  unrolling iterations.
-* ``"jaxopt-lm"`` -- jaxopt.LevenbergMarquardt (implicit differentiation by jaxopt).
-* ``"optax-lbfgs"`` -- optax.lbfgs with its zoom line search (implicit differentiation as for
-  ``"lm"``).
+  fastest path, in particular for batched (vmapped) fits.
+* ``"jaxopt-lm"`` -- jaxopt.LevenbergMarquardt.
+* ``"optax-lbfgs"`` -- optax.lbfgs with its zoom line search.
 * ``"optax-adam"`` -- optax.adam, a fixed number of steps; a first-order baseline, much slower
   to reach the precision of the others.
+
+Whatever the solver, the fit is differentiable with respect to the data by the implicit function
+theorem at the optimum (:func:`implicit_solution`, ``lax.custom_root`` on the gradient of the
+loss), not by unrolling iterations: the solvers run on ``stop_gradient`` data and one implicit
+step is attached to the chosen solution.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import optax
 
 SOLVERS = ("lm", "jaxopt-lm", "optax-lbfgs", "optax-adam")
 
-__all__ = ["SOLVERS", "SolverOptions", "solve", "lm_solve", "start_design"]
+__all__ = ["SOLVERS", "SolverOptions", "solve", "implicit_solution", "lm_solve", "small_solve", "start_design"]
 
 
 @dataclass(frozen=True)
@@ -56,62 +58,64 @@ def _cost(r):
     return 0.5 * jnp.sum(r * r)
 
 
-def lm_solve(res_fn, u0, data, options: SolverOptions):
+def lm_solve(res_fn, u0, data, options: SolverOptions, normal_fn=None):
     """Levenberg-Marquardt with Marquardt's diagonal scaling; ``(u, iterations, converged)``.
 
-    Each iteration evaluates the residual and its forward-mode Jacobian at a trial point
+    ``normal_fn(u, data) -> (cost, J^T J, J^T r)``, if given, supplies the cost and the normal
+    equations together
+    (default: ``jax.jacfwd`` of ``res_fn``). Each iteration evaluates the residual and its forward-mode Jacobian at a trial point
     ``u + s`` with ``(J^T J + lam diag(J^T J)) s = -J^T r``; a step that lowers the cost is taken and
     ``lam`` shrinks (x 1/3), otherwise ``lam`` grows (x 4). Stops when a taken step is below
-    ``tol (|u| + tol)``, the cost falls by less than ``tol^2`` relative (a floor for flat valleys),
-    the gradient is below ``tol``, or ``max_iter`` is reached.
+    ``tol (|u| + tol)``, both the predicted and the actual relative decrease of the cost are below ``tol``
+    (MINPACK's ftol test, which also ends a walk along a flat valley), or ``max_iter`` is reached.
     """
     tol = options.tol
 
-    def rj(u):
+    def normal(u):
+        if normal_fn is not None:
+            return normal_fn(u, data)
+
         def f(v):
             r = res_fn(v, data)
             return r, r
 
         jac, r = jax.jacfwd(f, has_aux=True)(u)
-        return r, jac
+        return _cost(r), jac.T @ jac, jac.T @ r
 
-    r0, j0 = rj(u0)
+    c0, a0, g0 = normal(u0)
     dt = u0.dtype
-    k = u0.shape[0]
-    eye = jnp.eye(k, dtype=dt)
 
     def cond(state):
         it, _, _, _, _, _, done = state
         return (it < options.max_iter) & ~done
 
     def body(state):
-        it, u, r, jac, cost, lam, _ = state
-        a = jac.T @ jac
-        g = jac.T @ r
+        it, u, a, g, cost, lam, _ = state
         diag = jnp.diag(a)
         diag = jnp.maximum(diag, 1e-12 * jnp.max(diag) + jnp.finfo(dt).tiny)
-        step = jnp.linalg.solve(a + lam * diag * eye, -g)
+        step = small_solve(a + jnp.diag(lam * diag), -g)
         u_t = u + step
-        r_t, jac_t = rj(u_t)
-        cost_t = _cost(r_t)
+        cost_t, a_t, g_t = normal(u_t)
         ok = jnp.isfinite(cost_t) & (cost_t < cost)
+        # MINPACK-style tests: relative step (xtol), actual and predicted relative reduction (ftol).
         small_step = jnp.sqrt(jnp.sum(step * step)) <= tol * (jnp.sqrt(jnp.sum(u * u)) + tol)
-        flat = (cost - cost_t) <= (tol * tol) * cost
-        tiny_grad = jnp.max(jnp.abs(g)) <= tol * tol
-        done = (ok & (small_step | flat)) | tiny_grad | (cost <= jnp.finfo(dt).tiny)
+        predicted = -(g @ step + 0.5 * step @ (a @ step))
+        actual = cost - jnp.where(jnp.isfinite(cost_t), cost_t, jnp.inf)
+        flat = (predicted <= tol * cost) & (jnp.abs(actual) <= tol * cost) & (lam < 1.0)
+        done = small_step | flat | (cost <= jnp.finfo(dt).tiny)
         u = jnp.where(ok, u_t, u)
-        r = jnp.where(ok, r_t, r)
-        jac = jnp.where(ok, jac_t, jac)
+        a = jnp.where(ok, a_t, a)
+        g = jnp.where(ok, g_t, g)
         cost = jnp.where(ok, cost_t, cost)
         lam = jnp.where(ok, jnp.maximum(lam / 3.0, 1e-12), jnp.minimum(lam * 4.0, 1e12))
-        return it + 1, u, r, jac, cost, lam, done
+        return it + 1, u, a, g, cost, lam, done
 
     state0 = (
         jnp.asarray(0),
         u0,
-        r0,
-        j0,
-        _cost(r0),
+        a0,
+        g0,
+        c0,
         jnp.asarray(1e-3, dt),
         jnp.asarray(False),
     )
@@ -119,7 +123,30 @@ def lm_solve(res_fn, u0, data, options: SolverOptions):
     return u, it, done
 
 
-def _lbfgs_solve(res_fn, u0, data, options: SolverOptions):
+def small_solve(a, b):
+    """Solve ``a x = b`` for a small symmetric positive-definite ``(k, k)`` matrix by an unrolled
+    Cholesky factorisation written in jnp (no LAPACK call: it vectorises under vmap, where batched
+    LAPACK on CPU loops over tiny matrices). ``k`` is static (1-3 here)."""
+    k = a.shape[-1]
+    ell = [[None] * k for _ in range(k)]
+    for i in range(k):
+        for j in range(i + 1):
+            s = a[i, j] - sum((ell[i][m] * ell[j][m] for m in range(j)), start=jnp.zeros_like(a[i, j]))
+            if i == j:
+                ell[i][j] = jnp.sqrt(jnp.maximum(s, jnp.finfo(a.dtype).tiny))
+            else:
+                ell[i][j] = s / ell[j][j]
+    y = [None] * k
+    for i in range(k):
+        y[i] = (b[i] - sum((ell[i][m] * y[m] for m in range(i)), start=jnp.zeros_like(b[i]))) / ell[i][i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        x[i] = (y[i] - sum((ell[m][i] * x[m] for m in range(i + 1, k)), start=jnp.zeros_like(b[i]))) / ell[i][i]
+    return jnp.stack(x)
+
+
+def _lbfgs_solve(res_fn, u0, data, options: SolverOptions, normal_fn=None):
+    del normal_fn
     # optax's linesearch internals mix weak and strong float types; standard promotion, locally.
     with jax.numpy_dtype_promotion("standard"):
         fun = lambda u: _cost(res_fn(u, data))  # noqa: E731
@@ -144,7 +171,8 @@ def _lbfgs_solve(res_fn, u0, data, options: SolverOptions):
         return u, jnp.asarray(count), count < options.max_iter
 
 
-def _adam_solve(res_fn, u0, data, options: SolverOptions):
+def _adam_solve(res_fn, u0, data, options: SolverOptions, normal_fn=None):
+    del normal_fn
     with jax.numpy_dtype_promotion("standard"):
         fun = lambda u: _cost(res_fn(u, data))  # noqa: E731
         opt = optax.adam(options.learning_rate)
@@ -160,30 +188,27 @@ def _adam_solve(res_fn, u0, data, options: SolverOptions):
         return u, jnp.asarray(options.max_iter), jnp.max(jnp.abs(grad)) < jnp.sqrt(options.tol)
 
 
-def _implicit(raw_solve):
-    """Wrap a solver so that derivatives with respect to ``data`` follow the implicit function
-    theorem at the optimum (grad_u L(u*, data) = 0), via ``lax.custom_root``; the iterations are
-    not differentiated."""
+def implicit_solution(res_fn, u_star, data):
+    """Attach implicit derivatives to a solution: returns ``u_star`` (unchanged in value) whose
+    derivatives with respect to ``data`` follow the implicit function theorem at the optimum,
+    du*/d(data) = -H^{-1} d(grad_u L)/d(data) with H the k x k Hessian of the loss, via
+    ``lax.custom_root`` (the solver's iterations are never differentiated; the solve should be run
+    on ``lax.stop_gradient(data)``)."""
 
-    def wrapped(res_fn, u0, data, options):
-        def grad_loss(u):
-            return jax.grad(lambda v: _cost(res_fn(v, data)))(u)
+    def grad_loss(u):
+        return jax.grad(lambda v: _cost(res_fn(v, data)))(u)
 
-        def inner(_f, x0):
-            u, it, ok = raw_solve(res_fn, x0, data, options)
-            return u, (it, ok)
+    def tangent_solve(g, y):
+        h = jax.jacobian(g)(y)  # the k x k Hessian of the loss (g is linear)
+        return jnp.linalg.solve(h, y)
 
-        def tangent_solve(g, y):
-            h = jax.jacobian(g)(y)  # the k x k Hessian of the loss (g is linear)
-            return jnp.linalg.solve(h, y)
-
-        u, (it, ok) = jax.lax.custom_root(grad_loss, u0, inner, tangent_solve, has_aux=True)
-        return u, it, ok
-
-    return wrapped
+    return jax.lax.custom_root(
+        grad_loss, jax.lax.stop_gradient(u_star), lambda _f, x0: x0, tangent_solve
+    )
 
 
-def _jaxopt_lm(res_fn, u0, data, options):
+def _jaxopt_lm(res_fn, u0, data, options, normal_fn=None):
+    del normal_fn  # jaxopt computes its own Jacobian
     from jaxregolith.calibrate import _jaxopt_backend
 
     return _jaxopt_backend.levenberg_marquardt(
@@ -192,18 +217,20 @@ def _jaxopt_lm(res_fn, u0, data, options):
 
 
 _IMPL = {
-    "lm": _implicit(lm_solve),
+    "lm": lm_solve,
     "jaxopt-lm": _jaxopt_lm,
-    "optax-lbfgs": _implicit(_lbfgs_solve),
-    "optax-adam": _implicit(_adam_solve),
+    "optax-lbfgs": _lbfgs_solve,
+    "optax-adam": _adam_solve,
 }
 
 
-def solve(solver: str, res_fn, u0, data, options: SolverOptions = SolverOptions()):
-    """Run the named solver (see the module docstring); ``(u, iterations, converged)``."""
+def solve(solver: str, res_fn, u0, data, options: SolverOptions = SolverOptions(), normal_fn=None):
+    """Run the named solver (see the module docstring); ``(u, iterations, converged)``.
+
+    Not differentiable itself (loops): differentiate the fit through :func:`implicit_solution`."""
     if solver not in _IMPL:
         raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
-    return _IMPL[solver](res_fn, u0, data, options)
+    return _IMPL[solver](res_fn, u0, data, options, normal_fn)
 
 
 def _halton(i: int, base: int) -> float:

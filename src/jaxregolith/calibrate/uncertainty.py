@@ -54,11 +54,11 @@ class Uncertainty:
     jacobian_norms: jax.Array
 
 
-def gauss_newton(jac, r, n_samples, sigma2=None) -> Uncertainty:
-    """Uncertainty from the ``(N, k)`` Jacobian and ``(N,)`` residuals of a fit (padding rows are
-    zero). ``sigma2`` overrides the residual-variance estimate (e.g. a known noise level)."""
-    k = jac.shape[-1]
-    a = jac.T @ jac
+def gauss_newton(a, r, n_samples, sigma2=None) -> Uncertainty:
+    """Uncertainty from the normal matrix ``a = J^T J`` ``(k, k)`` and the ``(N,)`` residuals of a
+    fit (padding entries are zero). ``sigma2`` overrides the residual-variance estimate (e.g. a
+    known noise level)."""
+    k = a.shape[-1]
     dnorm = jnp.sqrt(jnp.maximum(jnp.diag(a), jnp.finfo(a.dtype).tiny))
     c = a / jnp.outer(dnorm, dnorm)
     w, v = jnp.linalg.eigh(c)
