@@ -1,0 +1,100 @@
+"""Soil-parameter identification from torque curves (the project's issue 3).
+
+Least squares on the torque residuals of the analytic excavation models, any subset of
+(cohesion [Pa], friction_angle [rad inside / deg at the edges], density [kg/m^3]) free within
+physical bounds; Gauss-Newton uncertainty, identifiability diagnostics and profile likelihoods;
+prediction at another gravity or entry angle with a delta-method band; an on-orbit recursive
+estimator. Typical use::
+
+    from jaxregolith import calibrate
+    curves = calibrate.load_curves(paths)            # torque-curve CSV files
+    result = calibrate.fit(curves, "cohesion,friction_angle,density")
+    print(result.report())                           # estimates +- SE, RMS, warnings
+    moon = calibrate.predict(result, gravity="moon")  # curve + 95% band
+
+Modules: :mod:`.curves` (data types, loading), :mod:`.problem` (parameters, bounds, residuals),
+:mod:`.solvers` (LM, optax, jaxopt via :mod:`._jaxopt_backend`), :mod:`.uncertainty`,
+:mod:`.fit` (fit, fit_batch, profile, predict), :mod:`.online`, :mod:`.synthetic`, :mod:`.plots`.
+Float64 is expected for identification (``jax.config.update("jax_enable_x64", True)``).
+"""
+
+from jaxregolith.calibrate.curves import (
+    CurveSet,
+    TorqueCurve,
+    curve_from_file,
+    curve_labels,
+    load_curves,
+    stack_curves,
+)
+from jaxregolith.calibrate.fit import (
+    FitArrays,
+    FitResult,
+    Prediction,
+    Profile,
+    fit,
+    fit_arrays,
+    fit_batch,
+    loss,
+    predict,
+    profile,
+)
+from jaxregolith.calibrate.online import (
+    OnlineState,
+    Sample,
+    online_estimates,
+    online_init,
+    online_run,
+    online_update,
+)
+from jaxregolith.calibrate.problem import (
+    DEFAULT_BOUNDS,
+    PARAMETERS,
+    UNITS,
+    FitSpec,
+    Problem,
+    make_problem,
+    model_torque,
+    parse_free,
+)
+from jaxregolith.calibrate.solvers import SOLVERS, SolverOptions
+from jaxregolith.calibrate.synthetic import synthetic_curve, synthetic_curves
+from jaxregolith.calibrate.uncertainty import Uncertainty, gauss_newton
+
+__all__ = [
+    "CurveSet",
+    "DEFAULT_BOUNDS",
+    "FitArrays",
+    "FitResult",
+    "FitSpec",
+    "OnlineState",
+    "PARAMETERS",
+    "Prediction",
+    "Problem",
+    "Profile",
+    "SOLVERS",
+    "Sample",
+    "SolverOptions",
+    "TorqueCurve",
+    "UNITS",
+    "Uncertainty",
+    "curve_from_file",
+    "curve_labels",
+    "fit",
+    "fit_arrays",
+    "fit_batch",
+    "gauss_newton",
+    "load_curves",
+    "loss",
+    "make_problem",
+    "model_torque",
+    "online_estimates",
+    "online_init",
+    "online_run",
+    "online_update",
+    "parse_free",
+    "predict",
+    "profile",
+    "stack_curves",
+    "synthetic_curve",
+    "synthetic_curves",
+]

@@ -55,6 +55,8 @@ class TorqueCurve:
       truth: soil parameters the curve was made with, if the file states them (library units:
         ``cohesion`` Pa, ``friction_angle`` rad, ``density`` kg/m^3); empty for measured data.
       label: a short name (the file name, or what the caller gives).
+      source: provenance (the file's ``source`` metadata: ``synthetic``, ``ground-test``,
+        ``model:paper``, ...; empty if not stated).
     """
 
     theta: np.ndarray
@@ -66,6 +68,7 @@ class TorqueCurve:
     external_friction_angle: float
     truth: dict
     label: str = ""
+    source: str = ""
 
     def __post_init__(self):
         theta = np.asarray(self.theta, np.float64)
@@ -129,6 +132,7 @@ def curve_from_file(f: TorqueCurveFile, label: str | None = None) -> TorqueCurve
             external_friction_angle=math.radians(delta_deg),
             truth=truth,
             label=label if label is not None else (f.path.name if f.path is not None else ""),
+            source=f.text.get("source", ""),
         )
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None

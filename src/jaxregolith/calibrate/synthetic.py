@@ -65,6 +65,7 @@ def synthetic_curve(
             "density": float(soil.density),
         },
         label=label or f"synthetic alpha={entry_angle_deg:g}",
+        source="synthetic",
     )
 
 

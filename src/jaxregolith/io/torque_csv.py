@@ -18,8 +18,9 @@ Schema (version 1)::
     -30.0,0.0,0.0
     ...
 
-* Lines starting with ``#`` before the header are metadata (``key = value``); other ``#`` lines
-  are comments. Blank lines are ignored.
+* Lines starting with ``#`` before the header are metadata (``key = value``, each key at most
+  once); other ``#`` lines are comments. A ``key = value`` line *after* the header is an error
+  (it would otherwise be silently ignored). Blank lines are ignored.
 * Required columns: ``rotation_deg`` (the shovel's rotation angle theta, deg, in [-alpha, alpha])
   and ``torque_Nm``. Optional: ``depth_m`` and any other numeric column (kept in ``columns``).
 * Every value must be a finite number; nothing is dropped silently. Errors name the file, the
@@ -139,7 +140,12 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"torque-curve file {path} does not exist")
-    raw = path.read_text().splitlines()
+    try:
+        raw = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise TorqueCurveFormatError(
+            f"{path}: not a text (UTF-8) file: byte {exc.start} cannot be decoded"
+        ) from None
     metadata: dict[str, float] = {}
     text: dict[str, str] = {}
     header: list[str] | None = None
@@ -151,8 +157,17 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
             continue
         if stripped.startswith("#"):
             body = stripped[1:].strip()
+            if header is not None and "=" in body:
+                raise TorqueCurveFormatError(
+                    f"{path}:{lineno}: metadata line {stripped!r} after the header (line "
+                    f"{header_line}); metadata must come before the header"
+                )
             if header is None and "=" in body:
                 key, value = (s.strip() for s in body.split("=", 1))
+                if key in metadata or key in text:
+                    raise TorqueCurveFormatError(
+                        f"{path}:{lineno}: metadata {key!r} given twice"
+                    )
                 if key in NUMERIC_METADATA:
                     try:
                         number = float(value)
@@ -172,6 +187,11 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
         if header is None:
             header = [c.strip() for c in cells]
             header_line = lineno
+            for c, name in enumerate(header):
+                if not name:
+                    raise TorqueCurveFormatError(
+                        f"{path}:{lineno}: column {c + 1} of the header has no name"
+                    )
             continue
         rows.append((lineno, cells))
     if header is None:
