@@ -11,7 +11,7 @@ themselves are never reached, which is what keeps the wedge formulas defined). T
 
     r_ij = mask_ij (T_model(theta_ij; p, curve i) - T_ij) / s,
 
-with ``s`` the data's RMS torque (a constant: the minimiser does not depend on it), so the loss
+with ``s`` the data's RMS torque (the minimiser does not depend on it), so the loss
 0.5 sum r^2 is order one whatever the torque scale. Uncertainty is reported in physical units
 from the unscaled residuals (see :mod:`jaxregolith.calibrate.uncertainty`).
 """
@@ -364,7 +364,11 @@ def residuals_and_normal(spec: FitSpec, problem: Problem, curves: CurveSet, p):
 
 
 def torque_scale(curves: CurveSet):
-    """RMS of the measured torque over real samples [N m] (constant scale of the residuals)."""
+    """RMS of the measured torque over real samples [N m], the scale of the residuals.
+
+    It depends on the data and is differentiated like everything else (so ``loss`` has the true
+    gradient with respect to the data); the minimiser does not depend on it."""
     n = jnp.maximum(curves.n_samples, 1.0)
-    rms = jnp.sqrt(jnp.sum(curves.mask * curves.torque**2) / n)
-    return jax.lax.stop_gradient(jnp.where(rms > 0, rms, 1.0))
+    ms = jnp.sum(curves.mask * curves.torque**2) / n
+    safe = jnp.where(ms > 0, ms, 1.0)
+    return jnp.sqrt(safe)
