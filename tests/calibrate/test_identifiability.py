@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxregolith.calibrate import PARAMETERS, fit, predict, profile, synthetic_curves
-from jaxregolith.calibrate.fit import _predict_arrays
+from jaxregolith.calibrate.fitting import _predict_arrays
 from jaxregolith.calibrate.problem import soil_of
 from jaxregolith import params
 

@@ -14,7 +14,7 @@ estimator. Typical use::
 
 Modules: :mod:`.curves` (data types, loading), :mod:`.problem` (parameters, bounds, residuals),
 :mod:`.solvers` (LM, optax, jaxopt via :mod:`._jaxopt_backend`), :mod:`.uncertainty`,
-:mod:`.fit` (fit, fit_batch, profile, predict), :mod:`.online`, :mod:`.synthetic`, :mod:`.plots`.
+:mod:`.fitting` (fit, fit_batch, profile, predict), :mod:`.online`, :mod:`.synthetic`, :mod:`.plots`.
 Float64 is expected for identification (``jax.config.update("jax_enable_x64", True)``).
 """
 
@@ -26,7 +26,7 @@ from jaxregolith.calibrate.curves import (
     load_curves,
     stack_curves,
 )
-from jaxregolith.calibrate.fit import (
+from jaxregolith.calibrate.fitting import (
     FitArrays,
     FitResult,
     Prediction,
@@ -40,7 +40,13 @@ from jaxregolith.calibrate.fit import (
 )
 from jaxregolith.calibrate.online import (
     OnlineState,
+    RecursiveState,
     Sample,
+    recursive_estimates,
+    recursive_init,
+    recursive_run,
+    recursive_update,
+    recursive_updater,
     online_estimates,
     online_init,
     online_run,
@@ -69,6 +75,12 @@ __all__ = [
     "OnlineState",
     "PARAMETERS",
     "Prediction",
+    "RecursiveState",
+    "recursive_estimates",
+    "recursive_init",
+    "recursive_run",
+    "recursive_update",
+    "recursive_updater",
     "Problem",
     "Profile",
     "SOLVERS",

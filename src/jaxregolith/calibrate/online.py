@@ -1,5 +1,19 @@
 """On-orbit mode: recursive estimation of the soil parameters as torque samples arrive.
 
+Two estimators:
+
+* :func:`recursive_update` (default for the paper model with the entry rake law): exact recursive
+  Gauss-Newton. The paper's torque along a sweep is T1 d^2 + T2 d, so the least-squares cost of
+  all samples so far is a function of a few per-sweep sums (sum d^2, d^3, d^4, d^2 T, d T, T^2).
+  Each sample updates those sums in O(1) and a couple of warm-started Levenberg-Marquardt steps on
+  the full accumulated problem follow, in O(m k^2) whatever the number of samples. After a sweep
+  the estimate equals the batch fit's (up to the steps not yet taken); no linearisation history is
+  carried, so an early wrong linearisation cannot bias it.
+* :func:`online_update`, for any model: an iterated extended Kalman filter, described next. It
+  carries its linearisation history, so it is path-dependent: through the three Earth sweeps
+  (25/30/35 deg, in that order) it ended within 0.2 SE of the batch fit for one noise seed and
+  9 SE away for another, and ~1% off on clean data (see tests/calibrate/test_online.py).
+
 An iterated extended Kalman filter (IEKF) on the free parameters' unconstrained coordinates ``u``
 (see :mod:`.problem`): the parameters are static, so the state model is ``u_k = u_{k-1}`` (plus an
 optional random walk ``process_std`` to keep adapting), and each sample y = T(theta; p(u)) + e,
@@ -30,7 +44,20 @@ from jaxregolith.calibrate.curves import CurveSet
 from jaxregolith.calibrate.problem import FitSpec, Problem, soil_of, to_physical, to_unconstrained
 from jaxregolith.excavation import response
 
-__all__ = ["OnlineState", "Sample", "online_init", "online_update", "online_run", "online_estimates"]
+__all__ = [
+    "OnlineState",
+    "Sample",
+    "online_init",
+    "online_update",
+    "online_run",
+    "online_estimates",
+    "RecursiveState",
+    "recursive_init",
+    "recursive_update",
+    "recursive_run",
+    "recursive_estimates",
+    "recursive_updater",
+]
 
 U_CLIP = 12.0  # |u| cap: sigmoid(12) = 1 - 6e-6 of the way to a bound
 
@@ -172,3 +199,188 @@ def online_estimates(problem: Problem, state: OnlineState):
     dpdu = (problem.hi - problem.lo) * s * (1.0 - s)
     var_u = jnp.diagonal(state.cov, axis1=-2, axis2=-1)
     return p, dpdu * jnp.sqrt(var_u)
+
+
+# ------------------------------------------------------------------------------------------------
+# Exact recursive Gauss-Newton on accumulated sufficient statistics (separable models)
+# ------------------------------------------------------------------------------------------------
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class RecursiveState:
+    """State of :func:`recursive_update`: current estimate ``u`` ``(k,)``, LM damping ``lam``, and
+    per-curve sums over the samples so far: ``moments`` ``(m, 3)`` = (sum d^2, sum d^3, sum d^4),
+    ``cross`` ``(m, 2)`` = (sum d^2 T, sum d T), ``tt`` ``(m,)`` = sum T^2, and the count ``n``."""
+
+    u: jax.Array
+    lam: jax.Array
+    moments: jax.Array
+    cross: jax.Array
+    tt: jax.Array
+    n: jax.Array
+    u_prior: jax.Array
+
+
+def _require_separable(spec):
+    from jaxregolith.calibrate.problem import separable_depth_law
+
+    if not separable_depth_law(spec.config):
+        raise ValueError(
+            "recursive (sufficient-statistics) estimation needs a model whose torque is "
+            "T1 d^2 + T2 d along the sweep: model 'paper' with rake_law 'entry' and failure_angle "
+            f"'paper' or 'passive' (got {spec.config}); use online_update (EKF) instead"
+        )
+
+
+def recursive_init(spec: FitSpec, problem: Problem, design: CurveSet, prior_mean=None):
+    """Empty sums for the ``m`` sweeps of ``design`` (its angles, gravities and tools; its torque
+    values are not used) and the start ``u`` (default: centre of the bounds)."""
+    _require_separable(spec)
+    dt = problem.lo.dtype
+    m = design.theta.shape[0]
+    u0 = (
+        jnp.zeros(spec.k, dt)
+        if prior_mean is None
+        else to_unconstrained(jnp.asarray(prior_mean, dt), problem.lo, problem.hi)
+    )
+    return RecursiveState(
+        u=u0,
+        lam=jnp.asarray(1e-2, dt),
+        moments=jnp.zeros((m, 3), dt),
+        cross=jnp.zeros((m, 2), dt),
+        tt=jnp.zeros((m,), dt),
+        n=jnp.asarray(0, jnp.int32),
+        u_prior=u0,
+    )
+
+
+def _rgn_terms(spec, problem, design, state, u, noise_std, prior_std_u):
+    """Cost 0.5 rss/sigma^2 + 0.5 |u - u_prior|^2/prior^2 from the sums, and its GN matrix and
+    gradient in u (the same algebra as problem.residuals_and_normal, on accumulated sums)."""
+    from jaxregolith.calibrate.problem import _unit_depth_coefficients
+
+    def coef(q):
+        t = _unit_depth_coefficients(spec.config, soil_of(spec, problem, q), design)
+        return t, t
+
+    p = to_physical(u, problem.lo, problem.hi)
+    (a, b), (t1, t2) = jax.jacfwd(coef, has_aux=True)(p)
+    s2, s3, s4 = state.moments[:, 0], state.moments[:, 1], state.moments[:, 2]
+    q2, q1 = state.cross[:, 0], state.cross[:, 1]
+    rss = jnp.sum(t1 * t1 * s4 + 2 * t1 * t2 * s3 + t2 * t2 * s2 - 2 * (t1 * q2 + t2 * q1) + state.tt)
+    w = 1.0 / noise_std**2
+    ab = jnp.einsum("mi,mj,m->ij", a, b, s3)
+    amat = jnp.einsum("mi,mj,m->ij", a, a, s4) + ab + ab.T + jnp.einsum("mi,mj,m->ij", b, b, s2)
+    g = a.T @ (t1 * s4 + t2 * s3 - q2) + b.T @ (t1 * s3 + t2 * s2 - q1)
+    sg = jax.nn.sigmoid(u)
+    dd = (problem.hi - problem.lo) * sg * (1.0 - sg)
+    wp = 1.0 / prior_std_u**2
+    du = u - state.u_prior
+    cost = 0.5 * w * jnp.maximum(rss, 0.0) + 0.5 * wp * jnp.sum(du * du)
+    a_u = w * amat * jnp.outer(dd, dd) + wp * jnp.eye(spec.k, dtype=u.dtype)
+    g_u = w * g * dd + wp * du
+    return cost, a_u, g_u, rss
+
+
+def _rgn_update(spec, n_steps, problem, design, state, index, theta, torque, noise_std, prior_std_u):
+    from jaxregolith.calibrate.solvers import small_solve
+    from jaxregolith.excavation import kinematics
+
+    d = kinematics.depth(theta, design.entry_angle[index], design.tool.radius[index])
+    d2 = d * d
+    moments = state.moments.at[index].add(jnp.stack([d2, d2 * d, d2 * d2]))
+    cross = state.cross.at[index].add(jnp.stack([d2 * torque, d * torque]))
+    tt = state.tt.at[index].add(torque * torque)
+    st = RecursiveState(state.u, state.lam, moments, cross, tt, state.n + 1, state.u_prior)
+
+    def lm_step(_, carry):
+        u, lam = carry
+        cost, a, g, _ = _rgn_terms(spec, problem, design, st, u, noise_std, prior_std_u)
+        step = small_solve(a + jnp.diag(lam * jnp.diag(a)), -g)
+        u_t = jnp.clip(u + step, -U_CLIP, U_CLIP)
+        cost_t = _rgn_terms(spec, problem, design, st, u_t, noise_std, prior_std_u)[0]
+        ok = jnp.isfinite(cost_t) & (cost_t <= cost)
+        return (
+            jnp.where(ok, u_t, u),
+            jnp.where(ok, jnp.maximum(lam / 3.0, 1e-9), jnp.minimum(lam * 4.0, 1e9)),
+        )
+
+    u, lam = jax.lax.fori_loop(0, n_steps, lm_step, (st.u, st.lam))
+    return RecursiveState(u, lam, moments, cross, tt, st.n, st.u_prior)
+
+
+@partial(jax.jit, static_argnames=("spec", "n_steps"))
+def recursive_update(
+    spec: FitSpec,
+    problem: Problem,
+    design: CurveSet,
+    state: RecursiveState,
+    index,
+    theta,
+    torque,
+    noise_std,
+    prior_std_u=3.0,
+    n_steps: int = 2,
+) -> RecursiveState:
+    """Fold one sample (sweep ``index``, rotation ``theta`` [rad], ``torque`` [N m]) into the sums
+    and take ``n_steps`` warm-started Levenberg-Marquardt steps on *all* samples so far (exact, in
+    O(m k^2) per step whatever the number of samples), with a weak Gaussian prior on u
+    (``prior_std_u``) that only matters while the data cannot yet determine the parameters."""
+    return _rgn_update(spec, n_steps, problem, design, state, index, theta, torque, noise_std, prior_std_u)
+
+
+@partial(jax.jit, static_argnames=("spec", "n_steps"))
+def recursive_run(spec, problem, curves: CurveSet, state, noise_std, prior_std_u=3.0, n_steps: int = 2):
+    """Stream every real sample of ``curves`` through :func:`recursive_update` (``lax.scan``);
+    returns ``(final_state, history_of_u)``."""
+    m, n = curves.theta.shape
+    idx = jnp.repeat(jnp.arange(m), n)
+    mask = curves.mask.reshape(-1) > 0
+
+    def step(st, xs):
+        i, th, t, keep = xs
+        new = _rgn_update(spec, n_steps, problem, curves, st, i, th, t, noise_std, prior_std_u)
+        st = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, st)
+        return st, st.u
+
+    return jax.lax.scan(step, state, (idx, curves.theta.reshape(-1), curves.torque.reshape(-1), mask))
+
+
+def recursive_estimates(spec: FitSpec, problem: Problem, design: CurveSet, state: RecursiveState):
+    """Estimates ``p`` (library units) and Gauss-Newton standard errors sigma^2 (J^T J)^-1 with
+    sigma^2 = rss/(n - k) from the sums (the batch fit's formula; the prior is left out)."""
+    from jaxregolith.calibrate.uncertainty import gauss_newton
+
+    p = to_physical(state.u, problem.lo, problem.hi)
+    _, _, _, rss = _rgn_terms(spec, problem, design, state, state.u, 1.0, 1.0)
+    sg = jax.nn.sigmoid(state.u)
+    dd = (problem.hi - problem.lo) * sg * (1.0 - sg)
+    cost, a_u, _, _ = _rgn_terms(spec, problem, design, state, state.u, 1.0, 1e12)
+    a_p = (a_u - 1e-24 * jnp.eye(spec.k, dtype=a_u.dtype)) / jnp.outer(dd, dd)
+    n = state.n.astype(p.dtype)
+    sigma2 = jnp.maximum(rss, 0.0) / jnp.maximum(n - spec.k, 1.0)
+    unc = gauss_newton(a_p, jnp.zeros(1, p.dtype), n, sigma2=sigma2)
+    return p, unc.std_errors
+
+
+def recursive_updater(
+    spec: FitSpec,
+    problem: Problem,
+    design: CurveSet,
+    noise_std: float,
+    prior_std_u: float = 3.0,
+    n_steps: int = 2,
+):
+    """A compiled ``update(state, index, theta, torque) -> state`` with the problem, the sweep
+    design and the noise bound in (fewer arguments to pass per call: what a flight loop calls once
+    per torque sample)."""
+    _require_separable(spec)
+
+    @jax.jit
+    def update(state, index, theta, torque):
+        return _rgn_update(
+            spec, n_steps, problem, design, state, index, theta, torque, noise_std, prior_std_u
+        )
+
+    return update

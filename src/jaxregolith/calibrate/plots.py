@@ -67,7 +67,7 @@ def fit_figure(result, prediction=None, profiles: Sequence | None = None):
 
 
 def profile_figure(profiles: Sequence):
-    """One panel per :class:`~jaxregolith.calibrate.fit.Profile`: Δχ² against the value, with the
+    """One panel per :class:`~jaxregolith.calibrate.fitting.Profile`: Δχ² against the value, with the
     95% threshold 3.84."""
     import matplotlib.pyplot as plt
 
