@@ -76,7 +76,8 @@ plt.show() if not QUICK else plt.close(fig)"""),
 For each parameter, refit the others on a grid of its values; the 95% profile interval is where
 Δχ² < 3.84. For this nearly linear problem it agrees with the Wald interval (estimate ± 1.96 SE)."""),
     code("""n_grid = 9 if QUICK else 25
-profiles = [calibrate.profile(result, n, n_grid=n_grid) for n in result.names]
+names = ["friction_angle"] if QUICK else result.names   # quick mode (CI): one profile
+profiles = [calibrate.profile(result, n, n_grid=n_grid) for n in names]
 for pr in profiles:
     lo, hi = result.ci95[pr.name]
     print(f"{pr.name:15s} profile [{pr.interval[0]:.5g}, {pr.interval[1]:.5g}]   Wald [{lo:.5g}, {hi:.5g}]")
@@ -108,7 +109,10 @@ cases = {
 }
 rows = []
 for name, cs in cases.items():
-    for free in ("cohesion,friction_angle,density", "cohesion,density"):
+    # quick mode (CI) skips the two-parameter fit of the six-curve case (one compile fewer)
+    frees = ("cohesion,friction_angle,density",) if QUICK and len(cs) == 6 else \
+            ("cohesion,friction_angle,density", "cohesion,density")
+    for free in frees:
         r = calibrate.fit(cs, free)
         se = r.std_errors
         corr = r.correlation
