@@ -88,3 +88,11 @@ def test_prediction_band_is_the_delta_method(soil):
                                 cov, op, tool, theta)
     i = int(np.argmax(pr.torque))
     assert pr.lower[i] <= float(true_t[i]) <= pr.upper[i]
+
+
+def test_profile_of_a_one_parameter_fit(soil):
+    r = fit(synthetic_curves(soil, [30.0], noise_Nm=0.02, seed=8), "friction_angle",
+            fixed={"cohesion": 500.0, "density": 1350.0})
+    pr = profile(r, "friction_angle", n_grid=9)
+    lo, hi = r.ci95["friction_angle"]
+    assert abs(pr.interval[0] - lo) < 0.05 * (hi - lo) and abs(pr.interval[1] - hi) < 0.05 * (hi - lo)

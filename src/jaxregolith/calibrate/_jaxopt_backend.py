@@ -22,6 +22,10 @@ def levenberg_marquardt(res_fn, u0, data, *, max_iter: int, tol: float):
     attaches one implicit-function step for every solver alike
     (:func:`jaxregolith.calibrate.solvers.implicit_solution`).
     """
+    # jaxopt stops on the gradient norm; compiled, its rounding floor on our order-one scaled cost
+    # is ~1e-10 (measured: with tol = 1e-10 it ran to max_iter at the optimum), so its tolerance is
+    # floored at 1e-8 (parameter error ~1e-10 relative; the recovery test checks 1e-6).
+    tol = max(tol, 1e-8)
     with jax.numpy_dtype_promotion("standard"):
         solver = jaxopt.LevenbergMarquardt(
             residual_fun=res_fn,

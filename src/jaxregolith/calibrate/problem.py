@@ -100,7 +100,9 @@ class FitSpec:
     config: ModelConfig = ModelConfig()
 
     def __post_init__(self):
-        if parse_free(self.free) != tuple(self.free):
+        # An empty selection is allowed here (a profile of a one-parameter fit evaluates the cost
+        # with nothing free); user input goes through parse_free, which rejects it.
+        if self.free and parse_free(self.free) != tuple(self.free):
             raise ValueError(f"free parameters must be in the order {PARAMETERS}, got {self.free}")
 
     @property
