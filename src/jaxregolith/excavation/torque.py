@@ -78,6 +78,9 @@ class ModelConfig:
 class Response:
     """Model response at one or more sweep points (all arrays of the points' shape).
 
+    ``rake`` [rad] is the rake angle of the configuration's rake law (default ``"entry"``:
+    beta = alpha everywhere); ``failure_angle`` [rad] rho; ``theta`` [rad]; ``depth`` [m].
+
     ``torque`` [N m] is the model's drive torque. ``t1`` is its gravity-dependent part (weight and
     surcharge; for the paper model Eq 5) and ``t2`` its cohesion part (Eq 6); for the force models
     the adhesion and inertia parts make up the rest: torque = t1 + t2 + t_adhesion + t_inertia.
@@ -100,7 +103,9 @@ class Response:
 
 
 def mechanical_torque(force, rake, external_friction_angle, theta, radius):
-    """T = L F sin(beta + delta + theta) [N m] (see the module docstring)."""
+    """T = L F sin(beta + delta + theta) [N m] (see the module docstring).
+
+    ``rake`` is beta at each point, whichever rake law produced it (entry: beta = alpha)."""
     return radius * force * jnp.sin(rake + external_friction_angle + theta)
 
 
@@ -115,7 +120,8 @@ def _reaction(model, soil, width, depth, rake, speed, gravity, rho):
 def _failure_angle(config, soil, tool, depth, rake, speed, gravity):
     phi = soil.friction_angle
     if config.failure_angle != "critical":
-        return jnp.broadcast_to(rule_angle(config.failure_angle, phi), jnp.shape(depth))
+        # Not broadcast to the points: a per-set scalar keeps its trigonometry per set.
+        return rule_angle(config.failure_angle, phi)
     lo, hi = critical_bracket(rake, phi, soil.external_friction_angle)
     lo, hi = jnp.broadcast_arrays(lo, hi, depth)[:2]
     depth_eff = jnp.maximum(depth, CRITICAL_MIN_DEPTH_M)
@@ -138,14 +144,29 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
         Their leaves are scalars (vmap for batches).
       theta: rotation angle(s) in [-alpha, alpha] [rad], any shape; depth is 0 outside.
 
-    Out-of-domain traced inputs (see :func:`jaxregolith.excavation.swick_perumpral.reaction`)
-    give NaN with zero gradient; :func:`jaxregolith.excavation.check_inputs` raises a clear
-    ``ValueError`` for concrete inputs instead.
+    Rake law: ``config.rake_law`` -- ``"entry"`` (default, beta = alpha at every theta) or
+    ``"geometric"`` (beta = sqrt(theta^2 + floor^2)). Depth d = L (cos theta - cos alpha), tip
+    speed v = omega L, failure angle from ``config.failure_angle``. The paper model's torque is
+    Eqs 4-6; the other models' is T = L F sin(beta + delta + theta) (module docstring).
+
+    Returns a :class:`Response`; every field has the shape of ``theta``.
+
+    Out-of-domain traced inputs (angles outside the wedge formulas' domain, see
+    :func:`jaxregolith.excavation.swick_perumpral.reaction`) give NaN with zero gradient;
+    :func:`jaxregolith.excavation.check_inputs` raises a clear ``ValueError`` for concrete
+    inputs instead.
     """
     alpha = operation.entry_angle
     g = operation.gravity
     depth = kinematics.depth(theta, alpha, tool.radius)
-    rake = kinematics.rake_angle(theta, alpha, config.rake_law, config.rake_floor_deg)
+    if config.rake_law == "entry":
+        # beta = alpha along the whole sweep. Kept as the per-set scalar (not broadcast to the
+        # points) so that every function of the angles alone (cot beta, sin eta, ...) is computed
+        # once per parameter set and only the depth varies per point: this is what makes batched
+        # curves and their forward-mode gradients cheap. Broadcast in the returned Response.
+        rake = jnp.asarray(alpha)
+    else:
+        rake = kinematics.rake_angle(theta, alpha, config.rake_law, config.rake_floor_deg)
     speed = kinematics.tip_speed(operation.angular_speed, tool.radius)
     rho = _failure_angle(config, soil, tool, depth, rake, speed, g)
     reaction = _reaction(config.model, soil, tool.width, depth, rake, speed, g, rho)
@@ -161,11 +182,12 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
         t2 = lever(reaction.cohesion)
         t_adh = lever(reaction.adhesion)
         t_in = lever(reaction.inertia)
+    shape = jnp.shape(depth)
     return Response(
-        theta=jnp.broadcast_to(theta, jnp.shape(depth)),
+        theta=jnp.broadcast_to(theta, shape),
         depth=depth,
-        rake=rake,
-        failure_angle=rho,
+        rake=jnp.broadcast_to(rake, shape),
+        failure_angle=jnp.broadcast_to(rho, shape),
         torque=torque,
         t1=t1,
         t2=t2,
