@@ -55,3 +55,20 @@ def test_malformed_file_is_one_line(tmp_path, capsys):
     assert main(["calibrate", str(p)]) == 2
     err = capsys.readouterr().err.strip()
     assert f"{p}:5: column 'torque_Nm': 'x' is not a number" in err and "\n" not in err
+
+
+def test_predict_csv_files_are_valid_calibration_input(tmp_path, capsys):
+    # The files `jaxregolith predict --csv` writes (extra columns, text metadata) fit back to the
+    # parameters they were made with.
+    paths = []
+    for a in ("25", "35"):
+        p = tmp_path / f"dense{a}.csv"
+        assert main(["predict", "--soil", "dense", "--entry-angle", a, "--points", "101", "--csv", str(p)]) == 0
+        paths.append(str(p))
+    capsys.readouterr()
+    js = tmp_path / "fit.json"
+    assert main(["calibrate", *paths, "--json", str(js)]) == 0
+    d = json.loads(js.read_text())
+    assert d["estimates"]["cohesion"] == pytest.approx(1150.0, rel=1e-6)
+    assert d["estimates"]["friction_angle"] == pytest.approx(25.9, rel=1e-6)
+    assert d["estimates"]["density"] == pytest.approx(1430.0, rel=1e-6)
