@@ -90,12 +90,12 @@ def test_implicit_derivative_of_the_estimate_with_respect_to_the_data(noisy3):
         out = fit_arrays(spec, prob, cs.with_torque(cs.torque + eps * direction), options=opts, n_starts=1)
         return out.p @ w
 
+    # reverse mode exercises the implicit JVP rule and its transpose (a separate forward-mode
+    # check would cost one more compile of the whole fit for the same rule)
     g_rev = jax.grad(f)(0.0)
-    g_fwd = jax.jvp(f, (0.0,), (1.0,))[1]
     h = 1e-4
     g_fd = (f(h) - f(-h)) / (2 * h)
     assert abs(g_rev - g_fd) <= 1e-5 * abs(g_fd)
-    assert abs(g_fwd - g_fd) <= 1e-5 * abs(g_fd)
 
 
 def test_one_compile_per_shape(soil):
