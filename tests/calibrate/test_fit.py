@@ -1,7 +1,6 @@
 """Fitting: noise-free recovery for every solver, subsets, the fast path against the engine,
 gradients (loss and implicit derivatives with respect to the data), compile counts, bad input."""
 
-import math
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +8,6 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxregolith import params
 from jaxregolith.calibrate import (
     PARAMETERS,
     SolverOptions,
@@ -21,7 +19,7 @@ from jaxregolith.calibrate import (
     stack_curves,
     synthetic_curves,
 )
-from jaxregolith.calibrate.problem import residuals, to_physical, to_unconstrained
+from jaxregolith.calibrate.problem import to_physical, to_unconstrained
 from jaxregolith.excavation import ModelConfig, response
 
 

@@ -1,14 +1,13 @@
 """What one Earth ground test can determine, and what other entry angles or gravities add;
 profile likelihoods and predictions with bands."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxregolith.calibrate import PARAMETERS, fit, predict, profile, synthetic_curves
 from jaxregolith.calibrate.fitting import _predict_arrays
-from jaxregolith.calibrate.problem import soil_of
+
 from jaxregolith import params
 
 

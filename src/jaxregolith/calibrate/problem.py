@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import params
-from jaxregolith.excavation import ModelConfig, kinematics, paper, response
+from jaxregolith.excavation import ModelConfig, paper, response
 from jaxregolith.excavation.failure_angle import rule_angle
 from jaxregolith.excavation._safe import ANGLE_MARGIN
 from jaxregolith.calibrate.curves import CurveSet, TorqueCurve
