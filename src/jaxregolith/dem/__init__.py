@@ -1,0 +1,96 @@
+"""The particle engine: a differentiable sphere DEM (Hertz--Mindlin, JKR, rolling friction).
+
+Pure functions over pytrees; static configuration (:class:`DEMConfig`: dt, box, cut-off, skin,
+which laws are on) is kept apart from the differentiable parameters (:class:`DEMParams`:
+moduli, Poisson ratios, restitution, friction, rolling friction, surface energy, density,
+gravity; per particle--particle and per particle--wall pair).
+
+Typical use::
+
+    from jaxregolith import dem
+    params = dem.table5_params(2900.0, gravity="moon")
+    parts = dem.make_particles(pos, radius=1.5e-3)
+    box = dem.Box(lo=(0, 0, 0), hi=(0.07, 0.07, 0.05), periodic=(True, True, False))
+    cfg = dem.make_config(1.5e-5, box, parts.radius, params, rolling="cdt")
+    walls = (dem.floor(0.0),)
+    state = dem.init_state(parts, params, cfg, walls)
+    result = dem.simulate(state, params, cfg, walls, n_steps=10_000, progress=True)
+    # differentiable: dem.rollout(state, params, cfg, walls, n_steps, checkpoint_every=k)
+
+Modules: :mod:`.materials` (parameters, Table 5 preset), :mod:`.contact` (pure pair laws),
+:mod:`.state`, :mod:`.neighbors` (cell list, half pair list, overflow), :mod:`.boundaries`
+(box, walls), :mod:`.integrate` (step, rollouts, driver, time step), :mod:`.validate`
+(the analytic validation cases).
+
+Extension points (for the excavation test bed)
+----------------------------------------------
+(a) **Walls and rigid bodies.** Anything with the members of :class:`Wall` can be passed in the
+    ``walls`` tuple: ``n_slots`` (static int), ``material`` (static key into
+    ``params.walls``), ``torque_center`` ([3] array) and a pure
+    ``contacts(pos [N,3], radius [N], t) -> WallContact`` returning, for every particle, ``S``
+    slots of unit normal (particle -> wall), overlap, contact point, wall velocity and angular
+    velocity at the point, and a validity mask. The engine runs those slots through the same
+    pair laws as particle--particle contacts (:func:`contact.contact_law`), keeps a Mindlin and
+    an EPSD history per particle and slot (``DEMState.wall_tangential[w]``, reset when the slot
+    is not in contact), and reports the force and torque (about ``torque_center``) the wall
+    receives. :class:`Plane` is implemented exactly this way; a triangle mesh with a prescribed
+    rigid motion is a pytree whose ``contacts`` computes the closest point on (the nearest ``S``)
+    triangles at time ``t`` -- keep the slot -> triangle assignment stable while a contact lasts,
+    or its tangential history is attributed to a different triangle.
+(b) **Frozen particles.** ``Particles.mobile`` [N] bool: frozen particles are not integrated
+    (position and velocity kept), get no gravity and no wall contacts, still exert contacts on
+    mobile neighbours, and frozen--frozen pairs are never put in the pair list (nor do they
+    trigger rebuilds).
+(c) **Per-step outputs.** :func:`rollout` returns a :class:`StepOutput` stacked over steps:
+    ``wall_force`` [steps, W, 3], ``wall_torque`` [steps, W, 3] (one row per entry of
+    ``walls``, e.g. floor and tool), ``n_contacts``, ``max_overlap``; :func:`simulate` returns
+    them as numpy arrays.
+"""
+
+from jaxregolith.dem.boundaries import Box, Plane, Wall, WallContact, floor
+from jaxregolith.dem.contact import Features, contact_law
+from jaxregolith.dem.integrate import (
+    DEFAULT_DT_FRACTION,
+    MAX_DT_FRACTION,
+    DEMConfig,
+    DEMDivergenceError,
+    SimulationResult,
+    StepOutput,
+    check_timestep,
+    compute_forces,
+    energy,
+    hertz_contact_time,
+    init_state,
+    load_state,
+    make_config,
+    rayleigh_time,
+    rollout,
+    save_state,
+    simulate,
+    step,
+    suggest_timestep,
+    trace_count,
+)
+from jaxregolith.dem.materials import (
+    DEMParams,
+    Elastic,
+    Interaction,
+    PairMaterial,
+    WallMaterial,
+    effective_moduli,
+    pair_material,
+    table5_params,
+)
+from jaxregolith.dem.state import DEMState, PairList, Particles, make_particles, mass_and_inertia, sort_by_cell
+
+__all__ = [
+    "Box", "Plane", "Wall", "WallContact", "floor",
+    "Features", "contact_law",
+    "DEFAULT_DT_FRACTION", "MAX_DT_FRACTION", "DEMConfig", "DEMDivergenceError",
+    "SimulationResult", "StepOutput", "check_timestep", "compute_forces", "energy",
+    "hertz_contact_time", "init_state", "load_state", "make_config", "rayleigh_time", "rollout",
+    "save_state", "simulate", "step", "suggest_timestep", "trace_count",
+    "DEMParams", "Elastic", "Interaction", "PairMaterial", "WallMaterial", "effective_moduli",
+    "pair_material", "table5_params",
+    "DEMState", "PairList", "Particles", "make_particles", "mass_and_inertia", "sort_by_cell",
+]

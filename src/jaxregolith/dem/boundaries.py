@@ -1,0 +1,177 @@
+"""Boundaries: the (partly periodic) box, and wall-like contact geometry.
+
+The box is static configuration (:class:`Box`). Walls are pytrees that produce
+:class:`WallContact` batches: for every particle, ``S`` contact slots with a normal, an overlap,
+a contact point and the wall's velocity there. The engine feeds those slots into the same pair
+laws as particle--particle contacts (:func:`jaxregolith.dem.contact.contact_law`) with the
+particle--wall material ``params.walls[wall.material]`` and a per-particle, per-slot history,
+and returns the force and torque each wall receives. :class:`Plane` is the one built-in wall;
+a triangle mesh or an analytic tool is another class with the same three members
+(``n_slots``, ``material``, ``contacts``) -- see the ``dem`` package docstring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+
+from jaxregolith.dem.contact import safe_sqrt
+
+__all__ = ["Box", "WallContact", "Wall", "Plane"]
+
+
+@dataclass(frozen=True)
+class Box:
+    """The simulation box [m] (static, hashable).
+
+    Attributes:
+      lo, hi: corners (3-tuples of floats). In periodic directions the box is the period; in
+        the others it bounds the cell grid (particles outside still interact correctly, they are
+        only binned into the edge cells).
+      periodic: 3-tuple of bools. The paper's bed: ``(True, True, False)``.
+    """
+
+    lo: tuple = (0.0, 0.0, 0.0)
+    hi: tuple = (1.0, 1.0, 1.0)
+    periodic: tuple = (True, True, False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "lo", tuple(float(v) for v in self.lo))
+        object.__setattr__(self, "hi", tuple(float(v) for v in self.hi))
+        object.__setattr__(self, "periodic", tuple(bool(v) for v in self.periodic))
+        if len(self.lo) != 3 or len(self.hi) != 3 or len(self.periodic) != 3:
+            raise ValueError("Box lo, hi and periodic must each have 3 entries (x, y, z)")
+        for k in range(3):
+            if not self.hi[k] > self.lo[k]:
+                raise ValueError(
+                    f"Box side {'xyz'[k]}: hi = {self.hi[k]:g} m must exceed lo = {self.lo[k]:g} m"
+                )
+
+    @property
+    def length(self) -> tuple:
+        return tuple(h - l for h, l in zip(self.hi, self.lo))
+
+    def displacement(self, xi, xj):
+        """Minimum-image displacement x_j - x_i [..., 3] (periodic directions wrapped)."""
+        dx = xj - xi
+        if not any(self.periodic):
+            return dx
+        cols = []
+        for k in range(3):
+            c = dx[..., k]
+            if self.periodic[k]:
+                length = self.length[k]
+                c = c - length * jnp.round(c / length)
+            cols.append(c)
+        return jnp.stack(cols, axis=-1)
+
+    def wrap(self, x):
+        """Map positions into [lo, hi) along the periodic directions."""
+        if not any(self.periodic):
+            return x
+        cols = []
+        for k in range(3):
+            c = x[..., k]
+            if self.periodic[k]:
+                c = self.lo[k] + jnp.mod(c - self.lo[k], self.length[k])
+            cols.append(c)
+        return jnp.stack(cols, axis=-1)
+
+
+class WallContact(NamedTuple):
+    """Candidate contacts of N particles with one wall, ``S`` slots per particle.
+
+    Attributes:
+      normal: [N, S, 3] unit normal from the particle centre towards the wall.
+      overlap: [N, S] overlap delta = R - distance [m] (> 0 in contact; with JKR, contacts act
+        down to delta_c < 0, so report the signed value also when slightly apart).
+      point: [N, S, 3] contact point on the wall surface [m].
+      velocity: [N, S, 3] wall velocity at the contact point [m/s].
+      angular_velocity: [N, S, 3] wall angular velocity [rad/s] (rolling friction).
+      valid: [N, S] bool, the slot holds a real candidate.
+    """
+
+    normal: jax.Array
+    overlap: jax.Array
+    point: jax.Array
+    velocity: jax.Array
+    angular_velocity: jax.Array
+    valid: jax.Array
+
+
+class Wall(Protocol):
+    """What the engine needs from a wall or a rigid body (a pytree).
+
+    * ``n_slots`` (static int): contact slots per particle (a plane: 1; a tool: its choice).
+    * ``material`` (static str): key into ``params.walls``.
+    * ``torque_center`` ([3] array): the point the reported torque is taken about.
+    * ``contacts(pos [N,3], radius [N], t) -> WallContact``: pure, differentiable.
+    """
+
+    n_slots: int
+    material: str
+    torque_center: jax.Array
+
+    def contacts(self, pos, radius, t) -> WallContact: ...
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Plane:
+    """An infinite plane wall moving with constant velocity.
+
+    The particles live on the side ``normal`` points to; the plane passes through
+    ``point + velocity t`` at time t.
+
+    Attributes:
+      point: [3] a point of the plane at t = 0 [m].
+      normal: [3] normal pointing into the particles' side (normalised internally).
+      velocity: [3] wall velocity [m/s] (default 0).
+      torque_center: [3] point the reported torque is taken about [m] (default origin).
+      material: static key into ``params.walls``.
+    """
+
+    point: jax.Array
+    normal: jax.Array
+    velocity: jax.Array = (0.0, 0.0, 0.0)
+    torque_center: jax.Array = (0.0, 0.0, 0.0)
+    material: str = field(default="floor", metadata=dict(static=True))
+
+    n_slots = 1
+
+    def contacts(self, pos, radius, t) -> WallContact:
+        dtype = pos.dtype
+        point = jnp.asarray(self.point, dtype)
+        normal = jnp.asarray(self.normal, dtype)
+        normal = normal / safe_sqrt(jnp.sum(normal * normal))
+        vel = jnp.asarray(self.velocity, dtype)
+        origin = point + vel * t
+        dist = (pos - origin) @ normal  # [N], signed distance of the centres
+        n_out = jnp.broadcast_to(-normal, pos.shape)
+        contact_point = pos - dist[:, None] * normal
+        return WallContact(
+            normal=n_out[:, None, :],
+            overlap=(radius - dist)[:, None],
+            point=contact_point[:, None, :],
+            velocity=jnp.broadcast_to(vel, pos.shape)[:, None, :],
+            angular_velocity=jnp.zeros_like(pos)[:, None, :],
+            valid=jnp.ones(pos.shape[:1] + (1,), bool),
+        )
+
+
+def floor(z: float = 0.0, material: str = "floor", dtype=None) -> Plane:
+    """A horizontal floor at height ``z`` [m] with the particles above it."""
+    dt = dtype or jax.dtypes.canonicalize_dtype(jnp.float64)
+    return Plane(
+        point=jnp.asarray([0.0, 0.0, z], dt),
+        normal=jnp.asarray([0.0, 0.0, 1.0], dt),
+        velocity=jnp.zeros(3, dt),
+        torque_center=jnp.zeros(3, dt),
+        material=material,
+    )
+
+
+__all__.append("floor")

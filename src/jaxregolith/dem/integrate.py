@@ -1,0 +1,609 @@
+"""Forces, velocity-Verlet integration, rollouts (scan, chunks, checkpointed gradients), drivers.
+
+Integrator (velocity Verlet as LIGGGHTS' ``fix nve/sphere``; translation and rotation alike)::
+
+    v_{n+1/2} = v_n + dt/2 F_n/m,   w_{n+1/2} = w_n + dt/2 T_n/I
+    x_{n+1}   = x_n + dt v_{n+1/2}                       (wrapped in periodic directions)
+    F_{n+1}, T_{n+1} = forces(x_{n+1}, v_{n+1/2}, w_{n+1/2})   (+ m g)
+    v_{n+1}   = v_{n+1/2} + dt/2 F_{n+1}/m,  w_{n+1} = w_{n+1/2} + dt/2 T_{n+1}/I
+
+Velocity-dependent forces (damping, friction) use the half-step velocities. Frozen particles
+(``mobile`` False) are not integrated.
+
+Time step: Rayleigh time T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) of the smallest particle.
+:func:`suggest_timestep` returns 20% of T_R (EDEM's automatic choice); :func:`check_timestep`
+refuses dt > 40% of T_R (the top of the usual 10-40% range) with a ValueError.
+
+Errors are never carried on: a step whose result is not finite leaves the state at the last
+finite one and records the step in ``DEMState.bad_step``; :func:`simulate` raises
+:class:`DEMDivergenceError` naming that step. A neighbour-list overflow is recorded in the pair
+list; :func:`simulate` reallocates and redoes the chunk.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxregolith._validate import check_range, is_concrete
+from jaxregolith.dem import neighbors
+from jaxregolith.dem.boundaries import Box
+from jaxregolith.dem.contact import (
+    JKR_D_CRIT,
+    ContactGeometry,
+    Features,
+    contact_law,
+    hertz_energy,
+    jkr_scale,
+    safe_norm,
+)
+from jaxregolith.dem.materials import DEMParams, effective_moduli, pair_material
+from jaxregolith.dem.state import OK, DEMState, Particles, mass_and_inertia
+
+__all__ = [
+    "DEMConfig",
+    "make_config",
+    "StepOutput",
+    "DEMDivergenceError",
+    "rayleigh_time",
+    "hertz_contact_time",
+    "suggest_timestep",
+    "check_timestep",
+    "DEFAULT_DT_FRACTION",
+    "MAX_DT_FRACTION",
+    "init_state",
+    "compute_forces",
+    "step",
+    "rollout",
+    "simulate",
+    "SimulationResult",
+    "energy",
+    "save_state",
+    "load_state",
+    "trace_count",
+]
+
+#: Fraction of the Rayleigh time :func:`suggest_timestep` uses (EDEM's automatic step).
+DEFAULT_DT_FRACTION = 0.2
+#: Largest fraction of the Rayleigh time a run accepts.
+MAX_DT_FRACTION = 0.4
+
+_TRACES = {"step": 0}
+
+
+def trace_count() -> int:
+    """How many times :func:`step` has been traced (for recompilation tests)."""
+    return _TRACES["step"]
+
+
+class DEMDivergenceError(FloatingPointError):
+    """A step produced a non-finite state. ``.step`` is its number, ``.state`` the last good one."""
+
+    def __init__(self, message, step, state=None):
+        super().__init__(message)
+        self.step = step
+        self.state = state
+
+
+@dataclass(frozen=True)
+class DEMConfig:
+    """Static configuration of a DEM run (hashable; changing it recompiles).
+
+    Attributes:
+      dt: time step [s].
+      box: :class:`Box`.
+      cutoff: largest centre distance at which two particles interact [m]
+        (2 R_max, plus the JKR range |delta_c| with cohesion).
+      skin: neighbour-list skin [m]; pairs closer than cutoff + skin are listed.
+      features: :class:`Features` (which laws are traced).
+    """
+
+    dt: float
+    box: Box
+    cutoff: float
+    skin: float
+    features: Features = field(default_factory=Features)
+
+    def __post_init__(self):
+        for name in ("dt", "cutoff", "skin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r} must be a positive finite number (SI units)")
+            object.__setattr__(self, name, float(v))
+        neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
+
+    @property
+    def list_cutoff(self) -> float:
+        return self.cutoff + self.skin
+
+
+def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
+                friction=True, damping=True, skin=None, check_dt=True) -> DEMConfig:
+    """Build a :class:`DEMConfig` from concrete radii and parameters.
+
+    The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
+    is 10% of the largest diameter. ``dt`` is checked against the Rayleigh bound
+    (:func:`check_timestep`) unless ``check_dt`` is False.
+    """
+    features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
+                        cohesion=cohesion)
+    radius = np.asarray(radius, np.float64)
+    r_max = float(radius.max())
+    check_range("radius", radius, 0.0, 10.0, unit="m", lo_open=True)
+    cutoff = 2.0 * r_max
+    if cohesion == "jkr":
+        gamma = float(np.max(np.asarray(params.pp.surface_energy)))
+        if not gamma > 0:
+            raise ValueError(
+                f"pp.surface_energy = {gamma:g} J/m^2 must be > 0 with cohesion='jkr' "
+                "(use cohesion='none' for no cohesion)"
+            )
+        e_star, _ = effective_moduli(params.particle, params.particle)
+        r_star = 0.5 * r_max
+        a0 = float(jkr_scale(r_star, float(e_star), gamma))
+        cutoff += 1.01 * abs(JKR_D_CRIT) * a0**2 / r_star
+    skin = 0.2 * r_max if skin is None else float(skin)
+    cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features)
+    if check_dt:
+        check_timestep(dt, params, radius)
+    return cfg
+
+
+class StepOutput(NamedTuple):
+    """Per-step measurements (stacked over steps by :func:`rollout`).
+
+    Attributes:
+      wall_force: [W, 3] force each wall/body receives from the particles [N].
+      wall_torque: [W, 3] torque each wall/body receives about its ``torque_center`` [N m].
+      n_contacts: int32, active particle--particle contacts.
+      max_overlap: largest particle--particle or particle--wall overlap [m].
+    """
+
+    wall_force: jax.Array
+    wall_torque: jax.Array
+    n_contacts: jax.Array
+    max_overlap: jax.Array
+
+
+# --------------------------------------------------------------------------------------------
+# Time step
+# --------------------------------------------------------------------------------------------
+
+
+def rayleigh_time(radius, density, shear_modulus, poisson_ratio):
+    """Rayleigh time T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) [s]."""
+    return math.pi * radius * jnp.sqrt(density / shear_modulus) / (0.1631 * poisson_ratio + 0.8766)
+
+
+def hertz_contact_time(r_star, m_star, e_star, v):
+    """Duration of an undamped Hertz impact at relative speed v [s] (exact integral).
+
+    t = 2 (delta_max / v) * (2/5) B(2/5, 1/2) with delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^{2/5};
+    equals 2.868 (m*^2 / (R* E*^2 v))^{1/5}.
+    """
+    beta_fn = math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9)
+    d_max = (15.0 * m_star * v**2 / (16.0 * e_star * jnp.sqrt(r_star))) ** 0.4
+    return 2.0 * d_max / v * 0.4 * beta_fn
+
+
+def suggest_timestep(params: DEMParams, radius, fraction: float = DEFAULT_DT_FRACTION) -> float:
+    """``fraction`` (default 20%) of the Rayleigh time of the smallest particle [s]."""
+    r_min = float(np.min(np.asarray(radius)))
+    t_r = rayleigh_time(r_min, float(params.density), float(params.particle.shear_modulus),
+                        float(params.particle.poisson_ratio))
+    return float(fraction * t_r)
+
+
+def check_timestep(dt, params: DEMParams, radius, max_fraction: float = MAX_DT_FRACTION) -> None:
+    """Raise ValueError if dt exceeds ``max_fraction`` of the smallest particle's Rayleigh time.
+
+    Skipped for traced parameters (inside ``jit``/``grad``).
+    """
+    if not (is_concrete(params) and is_concrete(radius)):
+        return
+    t_r = suggest_timestep(params, radius, 1.0)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt = {dt!r} s must be a positive finite number")
+    if dt > max_fraction * t_r:
+        raise ValueError(
+            f"dt = {dt:g} s exceeds the stability bound {max_fraction:g} x Rayleigh time = "
+            f"{max_fraction * t_r:g} s (T_R = {t_r:g} s for the smallest particle); use dt <= "
+            f"{max_fraction * t_r:g} s, e.g. suggest_timestep() = {DEFAULT_DT_FRACTION * t_r:g} s"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Forces
+# --------------------------------------------------------------------------------------------
+
+
+def _cross(a, b):
+    return jnp.cross(a, b)
+
+
+def _derived(particles: Particles, params: DEMParams):
+    m, inertia = mass_and_inertia(particles.radius, params.density)
+    return m, inertia
+
+
+def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, params: DEMParams,
+                   config: DEMConfig, walls, t, derived, dt_hist):
+    """All contact forces and torques, with gravity, for one configuration.
+
+    Args:
+      particles: positions/velocities to evaluate at (velocities: the half-step ones).
+      pairs: :class:`PairList` (its histories are the previous step's).
+      wall_tangential, wall_rolling: per-wall history tuples.
+      params, config, walls: the scene. t: time [s]. derived: (mass [N], inertia [N]).
+      dt_hist: time step used to advance the springs (0: evaluate without advancing).
+
+    Returns: (force [N,3], torque [N,3], (tangential [P,3], rolling [P,3]),
+      (wall_tangential, wall_rolling), StepOutput).
+    """
+    features = config.features
+    box = config.box
+    pos, vel, omega, radius, mobile = (particles.pos, particles.vel, particles.omega,
+                                       particles.radius, particles.mobile)
+    n = pos.shape[0]
+    dtype = pos.dtype
+    mass, _ = derived
+    epsd = features.rolling == "epsd"
+
+    # ---- particle--particle -----------------------------------------------------------------
+    i, j = pairs.i, pairs.j
+    valid = i < n
+    i_s = jnp.where(valid, i, 0)
+    j_s = jnp.where(valid, j, 0)
+    dx = box.displacement(pos[i_s], pos[j_s])
+    dist = safe_norm(dx)
+    nrm = dx / jnp.where(dist > 0, dist, 1.0)[:, None]
+    ri, rj = radius[i_s], radius[j_s]
+    delta = ri + rj - dist
+    mi, mj = mass[i_s], mass[j_s]
+    mob_i, mob_j = mobile[i_s], mobile[j_s]
+    m_star = jnp.where(mob_i & mob_j, mi * mj / (mi + mj), jnp.where(mob_i, mi, mj))
+    r_star = ri * rj / (ri + rj)
+    li = ri - 0.5 * delta
+    lj = rj - 0.5 * delta
+    wi, wj = omega[i_s], omega[j_s]
+    v_rel = (vel[i_s] - vel[j_s] + _cross(wi, li[:, None] * nrm) + _cross(wj, lj[:, None] * nrm))
+    if epsd:
+        ai, aj = mi * ri**2, mj * rj**2
+        inertia_r = 1.4 * ai * aj / (ai + aj)
+    else:
+        inertia_r = r_star
+    geom = ContactGeometry(nrm, delta, valid, v_rel, wi - wj, r_star, m_star, inertia_r)
+    mat = pair_material(params.particle, params.particle, params.pp)
+    res = contact_law(geom, mat, pairs.tangential, pairs.rolling, dt_hist, features)
+    f = res.force
+    nxf = _cross(nrm, f)
+    tau_i = li[:, None] * nxf
+    tau_j = lj[:, None] * nxf
+    if features.rolling != "none":
+        tau_i = tau_i + res.torque_r
+        tau_j = tau_j - res.torque_r
+    data = jnp.concatenate(
+        [jnp.concatenate([f, tau_i], axis=1), jnp.concatenate([-f, tau_j], axis=1)], axis=0
+    )
+    seg = jnp.concatenate([i, j])
+    summed = jax.ops.segment_sum(data, seg, num_segments=n + 1)[:n]
+    force, torque = summed[:, :3], summed[:, 3:]
+    n_contacts = jnp.sum(res.active, dtype=jnp.int32)
+    max_overlap = jnp.max(jnp.where(res.active, delta, 0.0))
+
+    # ---- walls and bodies -------------------------------------------------------------------
+    wall_f, wall_t, new_wt, new_wr = [], [], [], []
+    for w, wall in enumerate(walls):
+        wc = wall.contacts(pos, radius, t)
+        wm = params.walls[wall.material]
+        wmat = pair_material(params.particle, wm.elastic, wm.interaction)
+        lever = wc.point - pos[:, None, :]
+        r_b = jnp.broadcast_to(radius[:, None], wc.overlap.shape)
+        m_b = jnp.broadcast_to(mass[:, None], wc.overlap.shape)
+        wv = jnp.broadcast_to(omega[:, None, :], wc.normal.shape)
+        vw_rel = vel[:, None, :] + _cross(wv, lever) - wc.velocity
+        ww_rel = wv - wc.angular_velocity
+        wvalid = wc.valid & mobile[:, None]
+        inertia_rw = 1.4 * m_b * r_b**2 if epsd else r_b
+        wgeom = ContactGeometry(wc.normal, wc.overlap, wvalid, vw_rel, ww_rel, r_b, m_b, inertia_rw)
+        wres = contact_law(wgeom, wmat, wall_tangential[w], wall_rolling[w], dt_hist, features)
+        fw = wres.force  # on the particles [N, S, 3]
+        tw = _cross(lever, fw)
+        if features.rolling != "none":
+            tw = tw + wres.torque_r
+        force = force + jnp.sum(fw, axis=1)
+        torque = torque + jnp.sum(tw, axis=1)
+        center = jnp.asarray(wall.torque_center, dtype)
+        wall_f.append(-jnp.sum(fw, axis=(0, 1)))
+        body_t = -jnp.sum(_cross(wc.point - center, fw), axis=(0, 1))
+        if features.rolling != "none":
+            body_t = body_t - jnp.sum(wres.torque_r, axis=(0, 1))
+        wall_t.append(body_t)
+        new_wt.append(wres.tangential)
+        new_wr.append(wres.rolling)
+        max_overlap = jnp.maximum(max_overlap, jnp.max(jnp.where(wres.active, wc.overlap, 0.0)))
+
+    g = jnp.asarray(params.gravity, dtype)
+    force = force + jnp.where(mobile[:, None], mass[:, None] * g, 0.0)
+    if walls:
+        wf, wt = jnp.stack(wall_f), jnp.stack(wall_t)
+    else:
+        wf = wt = jnp.zeros((0, 3), dtype)
+    out = StepOutput(wf, wt, n_contacts, max_overlap)
+    return force, torque, (res.tangential, res.rolling), (tuple(new_wt), tuple(new_wr)), out
+
+
+def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derived=None):
+    """Advance one time step (pure; jit it or scan it). Returns (new state, StepOutput).
+
+    ``derived`` = (mass, inertia) may be passed to avoid recomputing it every step.
+    """
+    _TRACES["step"] += 1
+    dt = config.dt
+    p = state.particles
+    if derived is None:
+        derived = _derived(p, params)
+    m, inertia = derived
+    mob = p.mobile[:, None]
+    v_half = jnp.where(mob, p.vel + (0.5 * dt) * p.force / m[:, None], p.vel)
+    w_half = jnp.where(mob, p.omega + (0.5 * dt) * p.torque / inertia[:, None], p.omega)
+    x = jnp.where(mob, p.pos + dt * v_half, p.pos)
+    x = config.box.wrap(x)
+
+    pairs = state.pairs
+    pairs = jax.lax.cond(
+        neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin),
+        lambda pl: neighbors.rebuild(pl, x, p.mobile, config.box, config.list_cutoff),
+        lambda pl: pl,
+        pairs,
+    )
+    t = (state.step + 1).astype(x.dtype) * dt
+    moved = replace(p, pos=x, vel=v_half, omega=w_half)
+    force, torque, (tan, rol), (wtan, wrol), out = compute_forces(
+        moved, pairs, state.wall_tangential, state.wall_rolling, params, config, walls, t,
+        derived, dt,
+    )
+    v_new = jnp.where(mob, v_half + (0.5 * dt) * force / m[:, None], p.vel)
+    w_new = jnp.where(mob, w_half + (0.5 * dt) * torque / inertia[:, None], p.omega)
+    new_p = replace(p, pos=x, vel=v_new, omega=w_new, force=force, torque=torque)
+    new = DEMState(
+        particles=new_p,
+        pairs=replace(pairs, tangential=tan, rolling=rol),
+        wall_tangential=wtan,
+        wall_rolling=wrol,
+        step=state.step + 1,
+        bad_step=state.bad_step,
+    )
+    finite = (jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(v_new))
+              & jnp.all(jnp.isfinite(w_new)) & jnp.all(jnp.isfinite(force))
+              & jnp.all(jnp.isfinite(torque)))
+    good = finite & (state.bad_step == OK)
+    held = jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, state)
+    bad_step = jnp.where(good | (state.bad_step != OK), state.bad_step, state.step + 1)
+    return replace(held, bad_step=bad_step), out
+
+
+def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls=(), *,
+               pair_capacity: int | None = None, cell_capacity: int | None = None) -> DEMState:
+    """Allocate the pair list and histories and evaluate the initial forces (not jitted).
+
+    ``pair_capacity``/``cell_capacity``: fixed capacities (default: measured x 1.25). Too small
+    ones are legal: :func:`simulate` grows them on overflow.
+    """
+    pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
+                               capacity=pair_capacity, cell_capacity=cell_capacity)
+    n = particles.n
+    dtype = particles.pos.dtype
+    wt = tuple(jnp.zeros((n, w.n_slots, 3), dtype) for w in walls)
+    state = DEMState(particles, pairs, wt, wt, jnp.int32(0), jnp.int32(OK))
+    return _prime_jit(state, params, config, tuple(walls))
+
+
+def _prime(state: DEMState, params, config, walls):
+    p = state.particles
+    derived = _derived(p, params)
+    force, torque, _, _, _ = compute_forces(
+        p, state.pairs, state.wall_tangential, state.wall_rolling, params, config, walls,
+        state.step.astype(p.pos.dtype) * config.dt, derived, 0.0,
+    )
+    return replace(state, particles=replace(p, force=force, torque=torque))
+
+
+_prime_jit = jax.jit(_prime, static_argnums=(2,))
+
+
+# --------------------------------------------------------------------------------------------
+# Rollouts
+# --------------------------------------------------------------------------------------------
+
+
+def rollout(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_steps: int = 1,
+            checkpoint_every: int | None = None):
+    """``n_steps`` steps with ``lax.scan``; returns (final state, StepOutput stacked [n_steps]).
+
+    With ``checkpoint_every = k`` the scan is nested (n_steps/k chunks of k steps, each chunk
+    wrapped in ``jax.checkpoint``), so reverse mode stores n_steps/k states plus one chunk's
+    residuals: memory O(n/k + k), O(sqrt n) for k ~ sqrt n, at the cost of one extra forward.
+    ``n_steps`` must then be a multiple of k.
+    """
+    walls = tuple(walls)
+    derived = _derived(state.particles, params)
+
+    def body(s, _):
+        return step(s, params, config, walls, derived)
+
+    if checkpoint_every is None or checkpoint_every >= n_steps:
+        return jax.lax.scan(body, state, None, length=n_steps)
+    k = int(checkpoint_every)
+    n_outer, rem = divmod(n_steps, k)
+    if k < 1 or rem:
+        raise ValueError(
+            f"n_steps = {n_steps} must be a multiple of checkpoint_every = {checkpoint_every} (>= 1)"
+        )
+
+    @jax.checkpoint
+    def chunk(s):
+        return jax.lax.scan(body, s, None, length=k)
+
+    def outer(s, _):
+        return chunk(s)
+
+    final, outs = jax.lax.scan(outer, state, None, length=n_outer)
+    outs = jax.tree_util.tree_map(lambda a: a.reshape((n_steps,) + a.shape[2:]), outs)
+    return final, outs
+
+
+_rollout_jit = jax.jit(rollout, static_argnames=("config", "n_steps", "checkpoint_every"))
+
+
+class SimulationResult(NamedTuple):
+    """What :func:`simulate` returns.
+
+    Attributes:
+      state: final :class:`DEMState`. outputs: StepOutput of numpy arrays, stacked over all
+      steps. reallocations: how many times the pair/cell capacity was grown.
+    """
+
+    state: DEMState
+    outputs: StepOutput
+    reallocations: int
+
+
+def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_steps: int = 1,
+             *, chunk: int = 1000, progress: bool = False, checkpoint_path=None,
+             on_chunk: Callable[[DEMState, StepOutput], Any] | None = None,
+             max_reallocations: int = 20, growth: float = 1.25) -> SimulationResult:
+    """Run ``n_steps`` in jitted chunks of ``chunk`` steps, with the safety net around them.
+
+    * Overflow: if a chunk's pair list or cell list overflowed, its capacities are grown to the
+      measured need x ``growth``, the list is reallocated at the chunk's start state (history
+      carried over) and the chunk is redone. The result equals a run with enough capacity.
+    * Divergence: a non-finite step raises :class:`DEMDivergenceError` naming the step.
+    * ``progress``: a tqdm bar over steps. ``checkpoint_path``: the state is saved there
+      (:func:`save_state`) after every chunk. ``on_chunk(state, outputs)``: called per chunk.
+
+    Parameters and dt are validated first (ValueError naming the offending value).
+    """
+    if n_steps < 0 or chunk < 1:
+        raise ValueError(f"n_steps = {n_steps} must be >= 0 and chunk = {chunk} >= 1")
+    params.validate()
+    check_timestep(config.dt, params, state.particles.radius)
+    walls = tuple(walls)
+    for w in walls:
+        if w.material not in params.walls:
+            raise ValueError(
+                f"wall material {w.material!r} is not in params.walls (have: "
+                f"{', '.join(params.walls) or 'none'})"
+            )
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", desc="DEM")
+    outs = []
+    reallocs = 0
+    done = 0
+    try:
+        while done < n_steps:
+            k = min(chunk, n_steps - done)
+            new, out = _rollout_jit(state, params, config, walls, n_steps=k)
+            if bool(new.pairs.overflow):
+                if reallocs >= max_reallocations:
+                    raise RuntimeError(
+                        f"neighbour list still overflows after {reallocs} reallocations "
+                        f"(needs {int(new.pairs.needed)} pairs, {int(new.pairs.cell_needed)} per cell)"
+                    )
+                reallocs += 1
+                cap = max(state.pairs.capacity,
+                          int(math.ceil(int(new.pairs.needed) * growth)))
+                ccap = max(state.pairs.cell_capacity,
+                           int(math.ceil(int(new.pairs.cell_needed) * growth)))
+                pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
+                                           config.box, config.list_cutoff, old=state.pairs,
+                                           capacity=cap, cell_capacity=ccap)
+                state = replace(state, pairs=pairs)
+                continue  # redo this chunk from its start state
+            bad = int(new.bad_step)
+            if bad != OK:
+                raise DEMDivergenceError(
+                    f"the state became non-finite at step {bad} (t = {bad * config.dt:g} s); "
+                    f"the last finite state is kept. Reduce dt (now {config.dt:g} s) or check "
+                    "the parameters and the initial overlaps",
+                    step=bad,
+                    state=new,
+                )
+            state = new
+            done += k
+            outs.append(jax.tree_util.tree_map(np.asarray, out))
+            if bar is not None:
+                bar.update(k)
+            if checkpoint_path is not None:
+                save_state(checkpoint_path, state)
+            if on_chunk is not None:
+                on_chunk(state, out)
+    finally:
+        if bar is not None:
+            bar.close()
+    if outs:
+        outputs = StepOutput(*[np.concatenate(x, axis=0) for x in zip(*outs)])
+    else:
+        outputs = None
+    return SimulationResult(state, outputs, reallocs)
+
+
+# --------------------------------------------------------------------------------------------
+# Energy and checkpoints
+# --------------------------------------------------------------------------------------------
+
+
+def energy(state: DEMState, params: DEMParams, config: DEMConfig, walls=()):
+    """Energies [J]: kinetic, rotational, gravitational (-m g.x), Hertz elastic, total.
+
+    The elastic term is the Hertz potential 8/15 E* sqrt(R*) delta^{5/2} of particle--particle
+    and particle--wall contacts (tangential springs and JKR are not included).
+    """
+    p = state.particles
+    m, inertia = _derived(p, params)
+    mob = p.mobile
+    kin = 0.5 * jnp.sum(jnp.where(mob, m * jnp.sum(p.vel**2, -1), 0.0))
+    rot = 0.5 * jnp.sum(jnp.where(mob, inertia * jnp.sum(p.omega**2, -1), 0.0))
+    g = jnp.asarray(params.gravity, p.pos.dtype)
+    pot = -jnp.sum(jnp.where(mob, m * (p.pos @ g), 0.0))
+    n = p.n
+    i, j = state.pairs.i, state.pairs.j
+    valid = i < n
+    i_s, j_s = jnp.where(valid, i, 0), jnp.where(valid, j, 0)
+    d = safe_norm(config.box.displacement(p.pos[i_s], p.pos[j_s]))
+    delta = jnp.where(valid, p.radius[i_s] + p.radius[j_s] - d, 0.0)
+    r_star = p.radius[i_s] * p.radius[j_s] / (p.radius[i_s] + p.radius[j_s])
+    e_pp, _ = effective_moduli(params.particle, params.particle)
+    el = jnp.sum(hertz_energy(delta, r_star, e_pp))
+    t = state.step.astype(p.pos.dtype) * config.dt
+    for wall in walls:
+        wc = wall.contacts(p.pos, p.radius, t)
+        wm = params.walls[wall.material]
+        e_w, _ = effective_moduli(params.particle, wm.elastic)
+        ov = jnp.where(wc.valid & mob[:, None], wc.overlap, 0.0)
+        el = el + jnp.sum(hertz_energy(ov, p.radius[:, None], e_w))
+    return {"kinetic": kin, "rotational": rot, "potential": pot, "elastic": el,
+            "total": kin + rot + pot + el}
+
+
+def save_state(path, state: DEMState) -> None:
+    """Write a state to ``path`` (numpy arrays and the pytree structure, via pickle)."""
+    leaves, treedef = jax.tree_util.tree_flatten(state)
+    with open(path, "wb") as fh:
+        pickle.dump({"treedef": treedef, "leaves": [np.asarray(x) for x in leaves]}, fh)
+
+
+def load_state(path) -> DEMState:
+    """Read a state written by :func:`save_state` (only load files you wrote yourself)."""
+    with open(path, "rb") as fh:
+        blob = pickle.load(fh)
+    return jax.tree_util.tree_unflatten(blob["treedef"], [jnp.asarray(x) for x in blob["leaves"]])

@@ -1,0 +1,232 @@
+"""O(N) neighbour search: cell list and a compact half pair list with a skin.
+
+The pattern is jax-md's (``partition.py``): a non-jitted :func:`allocate` chooses capacities from
+the data, a jitted :func:`rebuild` refills a list of fixed capacity, and overflow is reported,
+never hidden: a build records how many pair slots (``needed``) and cell slots (``cell_needed``)
+it would have used, so ``PairList.overflow`` is exact, and the driver
+(:func:`jaxregolith.dem.integrate.simulate`) reallocates and redoes the affected steps.
+
+* Cells: side >= cut-off + skin (at least 3 per periodic direction); particles are binned with
+  a sort, so the build costs O(N log N) for the sort and O(N) for the candidates (27 cells x
+  ``cell_capacity``).
+* Pairs: i < j with |x_j - x_i| < cut-off + skin, excluding pairs of two frozen particles;
+  sorted by (i, j); padding i = j = N.
+* Skin criterion: rebuild when any particle moved more than skin/2 since the last build
+  (:func:`needs_rebuild`), which keeps every pair closer than the cut-off in the list.
+* History follows its pair: :func:`remap_history` finds each new pair's old slot by a
+  lexicographic binary search on the old (sorted) list.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxregolith.dem.boundaries import Box
+from jaxregolith.dem.state import PairList
+
+__all__ = [
+    "cell_grid",
+    "cell_occupancy",
+    "count_pairs",
+    "build_pairs",
+    "remap_history",
+    "rebuild",
+    "needs_rebuild",
+    "allocate",
+]
+
+_OFFSETS = np.array(list(itertools.product((-1, 0, 1), repeat=3)), np.int32)  # [27, 3]
+
+
+def cell_grid(box: Box, list_cutoff: float) -> tuple[int, int, int]:
+    """Cells per direction (static). Raises ValueError if a periodic side is under 3 cells."""
+    dims = []
+    for k in range(3):
+        n = int(math.floor(box.length[k] / list_cutoff))
+        if box.periodic[k] and n < 3:
+            raise ValueError(
+                f"periodic box side {'xyz'[k]} = {box.length[k]:g} m must be at least 3 x "
+                f"(cut-off + skin) = {3 * list_cutoff:g} m"
+            )
+        dims.append(max(n, 1))
+    return tuple(dims)
+
+
+def _cell_coords(pos, box: Box, dims):
+    lo = jnp.asarray(box.lo, pos.dtype)
+    size = jnp.asarray([box.length[k] / dims[k] for k in range(3)], pos.dtype)
+    c = jnp.floor((pos - lo) / size).astype(jnp.int32)
+    return jnp.clip(c, 0, jnp.asarray(dims, jnp.int32) - 1)
+
+
+def _cell_id(c, dims):
+    return (c[..., 0] * dims[1] + c[..., 1]) * dims[2] + c[..., 2]
+
+
+def cell_occupancy(pos, box: Box, list_cutoff: float):
+    """Largest number of particles in one cell (int32 scalar)."""
+    dims = cell_grid(box, list_cutoff)
+    cid = _cell_id(_cell_coords(pos, box, dims), dims)
+    counts = jax.ops.segment_sum(jnp.ones_like(cid), cid, num_segments=math.prod(dims))
+    return jnp.max(counts)
+
+
+def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
+    """Candidate mask [N, 27 C] and candidate indices, plus the largest cell occupancy."""
+    n = pos.shape[0]
+    dims = cell_grid(box, list_cutoff)
+    n_cells = math.prod(dims)
+    c = _cell_coords(pos, box, dims)
+    cid = _cell_id(c, dims)
+    order = jnp.argsort(cid).astype(jnp.int32)
+    sorted_cid = cid[order]
+    cells = jnp.arange(n_cells, dtype=jnp.int32)
+    start = jnp.searchsorted(sorted_cid, cells, side="left").astype(jnp.int32)
+    stop = jnp.searchsorted(sorted_cid, cells, side="right").astype(jnp.int32)
+    count = stop - start
+    slot = start[:, None] + jnp.arange(cell_capacity, dtype=jnp.int32)[None, :]
+    members = jnp.where(
+        slot < stop[:, None], order[jnp.minimum(slot, n - 1)], jnp.int32(n)
+    )  # [n_cells, C]
+
+    # neighbour cells of every particle's cell
+    nc = c[:, None, :] + jnp.asarray(_OFFSETS)[None, :, :]  # [N, 27, 3]
+    ok = jnp.ones(nc.shape[:2], bool)
+    cols = []
+    for k in range(3):
+        ck = nc[..., k]
+        if box.periodic[k]:
+            ck = jnp.mod(ck, dims[k])
+        else:
+            ok = ok & (ck >= 0) & (ck < dims[k])
+            ck = jnp.clip(ck, 0, dims[k] - 1)
+        cols.append(ck)
+    ncid = _cell_id(jnp.stack(cols, -1), dims)  # [N, 27]
+    cand = jnp.where(ok[..., None], members[ncid], jnp.int32(n)).reshape(n, -1)  # [N, 27 C]
+
+    valid = cand < n
+    js = jnp.where(valid, cand, 0)
+    dx = box.displacement(pos[:, None, :], pos[js])
+    d2 = jnp.sum(dx * dx, axis=-1)
+    ii = jnp.arange(n, dtype=jnp.int32)[:, None]
+    mask = valid & (cand > ii) & (d2 < list_cutoff**2) & (mobile[:, None] | mobile[js])
+    return mask, cand, jnp.max(count).astype(jnp.int32)
+
+
+def count_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
+    """(number of pairs within the list cut-off, largest cell occupancy), int32 scalars."""
+    mask, _, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
+    return jnp.sum(mask, dtype=jnp.int32), occ
+
+
+def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int):
+    """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy."""
+    n = pos.shape[0]
+    mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
+    needed = jnp.sum(mask, dtype=jnp.int32)
+    rows, cols = jnp.nonzero(mask, size=capacity, fill_value=0)
+    keep = jnp.arange(capacity, dtype=jnp.int32) < needed
+    i = jnp.where(keep, rows.astype(jnp.int32), jnp.int32(n))
+    j = jnp.where(keep, cand[rows, cols], jnp.int32(n))
+    perm = jnp.lexsort((j, i))
+    return i[perm], j[perm], needed, occ
+
+
+def _lex_lower_bound(oi, oj, qi, qj):
+    """Index of the first (oi, oj) >= (qi, qj) in a lexicographically sorted list."""
+    p = oi.shape[0]
+    lo = jnp.zeros(qi.shape, jnp.int32)
+    hi = jnp.full(qi.shape, p, jnp.int32)
+    for _ in range(max(1, int(math.ceil(math.log2(p + 1))))):
+        go = lo < hi
+        mid = (lo + hi) // 2
+        m = jnp.minimum(mid, p - 1)
+        mi, mj = oi[m], oj[m]
+        less = (mi < qi) | ((mi == qi) & (mj < qj))
+        lo = jnp.where(go & less, mid + 1, lo)
+        hi = jnp.where(go & ~less, mid, hi)
+    return lo
+
+
+def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int) -> tuple:
+    """Move per-pair history arrays from an old sorted list to a new one (zeros for new pairs)."""
+    p_old = old_i.shape[0]
+    idx = _lex_lower_bound(old_i, old_j, new_i, new_j)
+    idx_c = jnp.minimum(idx, p_old - 1)
+    found = (idx < p_old) & (old_i[idx_c] == new_i) & (old_j[idx_c] == new_j) & (new_i < n)
+    return tuple(jnp.where(found[:, None], h[idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
+
+
+def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
+            cell_capacity: int | None = None) -> PairList:
+    """Rebuild the list at ``pos`` (jittable; capacities default to the current ones)."""
+    n = pos.shape[0]
+    capacity = pairs.capacity if capacity is None else capacity
+    cell_capacity = pairs.cell_capacity if cell_capacity is None else cell_capacity
+    i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity)
+    tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n)
+    return PairList(
+        i=i,
+        j=j,
+        tangential=tan,
+        rolling=rol,
+        ref_pos=pos,
+        needed=jnp.maximum(pairs.needed, needed),
+        cell_needed=jnp.maximum(pairs.cell_needed, occ),
+        n_builds=pairs.n_builds + 1,
+        cell_capacity=cell_capacity,
+    )
+
+
+def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float):
+    """True when a mobile particle moved more than skin/2 since the last build."""
+    d = box.displacement(pairs.ref_pos, pos)
+    d2 = jnp.where(mobile, jnp.sum(d * d, axis=-1), 0.0)
+    return jnp.max(d2) > (0.5 * skin) ** 2
+
+
+_count_jit = jax.jit(count_pairs, static_argnums=(2, 3, 4))
+_occ_jit = jax.jit(cell_occupancy, static_argnums=(1, 2))
+_rebuild_jit = jax.jit(rebuild, static_argnums=(3, 4, 5, 6))
+
+
+def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
+             capacity: int | None = None, cell_capacity: int | None = None,
+             growth: float = 1.25) -> PairList:
+    """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
+
+    Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25).
+    A given capacity is used as is (a too-small one overflows at the first build and the driver
+    grows it).
+    """
+    pos = jnp.asarray(pos)
+    n = pos.shape[0]
+    dtype = pos.dtype
+    if cell_capacity is None:
+        occ = int(_occ_jit(pos, box, list_cutoff))
+        cell_capacity = max(4, int(math.ceil(occ * growth)) + 1)
+    if capacity is None:
+        cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity)
+        capacity = max(16, int(math.ceil(int(cnt) * growth)))
+    if old is None:
+        old = PairList(
+            i=jnp.full((1,), n, jnp.int32),
+            j=jnp.full((1,), n, jnp.int32),
+            tangential=jnp.zeros((1, 3), dtype),
+            rolling=jnp.zeros((1, 3), dtype),
+            ref_pos=pos,
+            needed=jnp.int32(0),
+            cell_needed=jnp.int32(0),
+            n_builds=jnp.int32(0),
+            cell_capacity=cell_capacity,
+        )
+    else:
+        # a fresh allocation forgets the overflow counters of the old list
+        old = replace(old, needed=jnp.int32(0), cell_needed=jnp.int32(0))
+    return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity)
