@@ -1,0 +1,114 @@
+"""``jaxregolith dem``: the particle engine's commands.
+
+* ``jaxregolith dem validate [--json PATH] [--case NAME ...]`` runs the analytic validation
+  cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
+
+Further ``dem`` sub-commands live in their own modules: if ``jaxregolith.cli.dem_excavate``
+exists, its ``register(dem_subparsers)`` is called (``jaxregolith dem excavate``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+
+__all__ = ["register"]
+
+CASE_NAMES = (
+    "restitution_e0.3",
+    "restitution_e0.5",
+    "restitution_e0.84",
+    "hertz_contact_time",
+    "jkr_pull_off",
+    "energy_drift",
+    "floor_force_over_weight",
+    "incline_stick_speed",
+    "incline_slide_acceleration",
+)
+
+# Modules that add further `dem` sub-commands (each with register(dem_subparsers)).
+_EXTENSIONS = ("jaxregolith.cli.dem_excavate",)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "dem",
+        help="sphere DEM: validation and runs",
+        description="The sphere DEM (Hertz-Mindlin, JKR cohesion, rolling friction).",
+    )
+    dem_sub = parser.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+    val = dem_sub.add_parser(
+        "validate",
+        help="run the analytic validation cases and compare with theory",
+        description=(
+            "Run the DEM validation cases (two-sphere restitution and Hertz contact time, JKR "
+            "pull-off, energy conservation, floor force of a settled bed, sphere on an incline) "
+            "and print measured against reference values with the tolerance. Takes about a "
+            "minute or two on a laptop CPU."
+        ),
+    )
+    val.add_argument("--json", metavar="PATH", help="also write the results as JSON to PATH")
+    val.add_argument(
+        "--case",
+        action="append",
+        metavar="NAME",
+        help="run only this case (repeatable); one of " + ", ".join(CASE_NAMES),
+    )
+    val.set_defaults(func=_validate)
+
+    for mod_name in _EXTENSIONS:
+        try:
+            module = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod_name:
+                continue
+            raise
+        module.register(dem_sub)
+
+
+def _runners():
+    from jaxregolith.dem import validate as v
+
+    return {
+        "restitution_e0.3": lambda: v.restitution(0.3),
+        "restitution_e0.5": lambda: v.restitution(0.5),
+        "restitution_e0.84": lambda: v.restitution(0.84),
+        "hertz_contact_time": v.hertz_contact_time_case,
+        "jkr_pull_off": v.jkr_pull_off,
+        "energy_drift": v.energy_drift,
+        "floor_force_over_weight": v.floor_force,
+        "incline_stick_speed": lambda: v.incline(0.8),
+        "incline_slide_acceleration": lambda: v.incline(1.2),
+    }
+
+
+def _validate(args) -> int:
+    names = list(CASE_NAMES) if not args.case else list(args.case)
+    for name in names:
+        if name not in CASE_NAMES:
+            raise ValueError(f"unknown validation case {name!r}; choose from {', '.join(CASE_NAMES)}")
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the cases run in float64
+    runners = _runners()
+    cases = []
+    print(f"{'case':<28} {'measured':>14} {'reference':>14} {'rel.error':>10} {'tol':>8}  result")
+    t0 = time.perf_counter()
+    for name in names:
+        c = runners[name]()
+        cases.append(c)
+        print(
+            f"{c.name:<28} {c.measured:>14.6g} {c.reference:>14.6g} {c.rel_error:>10.3g} "
+            f"{c.tolerance:>8.3g}  {'pass' if c.passed else 'FAIL'}",
+            flush=True,
+        )
+    n_pass = sum(c.passed for c in cases)
+    print(f"{n_pass}/{len(cases)} passed in {time.perf_counter() - t0:.1f} s "
+          "(energy_drift, incline_stick_speed: absolute error against 0)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"cases": [c.as_json() for c in cases]}, fh, indent=2)
+    return 0 if n_pass == len(cases) else 1
