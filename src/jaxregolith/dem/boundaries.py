@@ -54,31 +54,34 @@ class Box:
     def length(self) -> tuple:
         return tuple(h - l for h, l in zip(self.hi, self.lo))
 
-    def displacement(self, xi, xj):
-        """Minimum-image displacement x_j - x_i [..., 3] (periodic directions wrapped)."""
+    def displacement(self, xi, xj, axis: int = -1):
+        """Minimum-image displacement x_j - x_i (periodic directions wrapped).
+
+        ``axis``: the component axis, -1 for [..., 3] (default) or 0 for [3, ...].
+        """
         dx = xj - xi
         if not any(self.periodic):
             return dx
         cols = []
         for k in range(3):
-            c = dx[..., k]
+            c = dx[k] if axis == 0 else dx[..., k]
             if self.periodic[k]:
                 length = self.length[k]
                 c = c - length * jnp.round(c / length)
             cols.append(c)
-        return jnp.stack(cols, axis=-1)
+        return jnp.stack(cols, axis=axis)
 
-    def wrap(self, x):
-        """Map positions into [lo, hi) along the periodic directions."""
+    def wrap(self, x, axis: int = -1):
+        """Map positions into [lo, hi) along the periodic directions (component ``axis``)."""
         if not any(self.periodic):
             return x
         cols = []
         for k in range(3):
-            c = x[..., k]
+            c = x[k] if axis == 0 else x[..., k]
             if self.periodic[k]:
                 c = self.lo[k] + jnp.mod(c - self.lo[k], self.length[k])
             cols.append(c)
-        return jnp.stack(cols, axis=-1)
+        return jnp.stack(cols, axis=axis)
 
 
 class WallContact(NamedTuple):

@@ -1,7 +1,9 @@
 """Contact laws as pure pair functions (arrays of pairs in, arrays of pairs out).
 
-Every function here works elementwise on arrays of contacts of any leading shape ``[...]``
-(vectors carry a trailing axis of 3) and follows the dtype of its inputs. Nothing loops over
+Every function here works elementwise on arrays of contacts of any shape ``[...]``; vectors are
+stored *component-first*, shape ``[3, ...]`` (structure of arrays: XLA fuses and vectorises the
+per-component arithmetic about 3x better than ``[3, ...]`` here), and everything follows the
+dtype of its inputs. Nothing loops over
 particles or pairs. Which laws run is decided at trace time by a static :class:`Features`; a law
 that is off is not computed at all.
 
@@ -71,6 +73,7 @@ __all__ = [
     "ContactGeometry",
     "ContactResult",
     "safe_norm",
+    "cross",
     "safe_normalize",
     "safe_sqrt",
     "hertz",
@@ -127,7 +130,7 @@ class Features:
 
 
 class ContactGeometry(NamedTuple):
-    """Kinematics of a batch of candidate contacts, shapes ``[...]`` / ``[..., 3]``.
+    """Kinematics of a batch of candidate contacts, shapes ``[...]`` / ``[3, ...]``.
 
     Attributes:
       n: unit normal from i to j. delta: overlap [m]. valid: bool, the slot holds a real
@@ -150,8 +153,8 @@ class ContactResult(NamedTuple):
     """Output of :func:`contact_law`: force and rolling torque on i, updated history.
 
     Attributes:
-      force: [..., 3] N. torque_r: rolling torque on i [..., 3] N m (zeros without rolling).
-      tangential: spring xi [..., 3] m. rolling: EPSD spring torque M [..., 3] N m.
+      force: [3, ...] N. torque_r: rolling torque on i [3, ...] N m (zeros without rolling).
+      tangential: spring xi [3, ...] m. rolling: EPSD spring torque M [3, ...] N m.
       active: bool [...], the pair is in contact (force acting).
       f_normal: signed normal force magnitude [...] N (> 0 repulsive).
     """
@@ -175,12 +178,12 @@ def safe_sqrt(x):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
 
 
-def safe_norm(v, axis=-1, keepdims=False):
+def safe_norm(v, axis=0, keepdims=False):
     """|v| along ``axis``; value and gradient finite (0) at v = 0."""
     return safe_sqrt(jnp.sum(v * v, axis=axis, keepdims=keepdims))
 
 
-def safe_normalize(v, axis=-1):
+def safe_normalize(v, axis=0):
     """v / |v|, and 0 (with zero gradient) where v = 0."""
     sq = jnp.sum(v * v, axis=axis, keepdims=True)
     pos = sq > 0
@@ -189,7 +192,15 @@ def safe_normalize(v, axis=-1):
 
 
 def _dot(a, b):
-    return jnp.sum(a * b, axis=-1)
+    """a . b for component-first vectors [3, ...]."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a, b):
+    """a x b for component-first vectors [3, ...]."""
+    return jnp.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -264,39 +275,39 @@ def damping_coefficient(beta, stiffness, m_star):
 def mindlin_tangential(xi, v_t, n, s_t, gamma_t, f_cap, dt):
     """Mindlin spring with history and Coulomb cap (LIGGGHTS tangential_model_history).
 
-    Args: xi [...,3] spring [m]; v_t [...,3] tangential relative velocity [m/s]; n [...,3];
+    Args: xi [3,...] spring [m]; v_t [3,...] tangential relative velocity [m/s]; n [3,...];
       s_t [...] stiffness 8 G* a [N/m]; gamma_t [...] damping [N s/m] (or None: no damping);
       f_cap [...] mu_s |F_n,rep| [N]; dt [s].
-    Returns: (F_t on i [...,3] N, new spring [...,3] m).
+    Returns: (F_t on i [3,...] N, new spring [3,...] m).
     """
-    xi = xi - _dot(xi, n)[..., None] * n + v_t * dt
-    f_spring = -s_t[..., None] * xi
+    xi = xi - _dot(xi, n) * n + v_t * dt
+    f_spring = -s_t * xi
     mag = safe_norm(f_spring)
     slide = mag > f_cap
     scale = jnp.where(slide, f_cap / jnp.where(slide, mag, 1.0), 1.0)
-    xi = xi * scale[..., None]
-    f_t = f_spring * scale[..., None]
+    xi = xi * scale
+    f_t = f_spring * scale
     if gamma_t is not None:
-        f_t = f_t - jnp.where(slide, 0.0, gamma_t)[..., None] * v_t
+        f_t = f_t - jnp.where(slide, 0.0, gamma_t) * v_t
     return f_t, xi
 
 
 def rolling_cdt(w_t, mu_r, f_ne, r_star):
     """Constant directional torque on i: -mu_r |F_ne| R* w_t/|w_t| [N m] (0 where w_t = 0)."""
-    return -(mu_r * jnp.abs(f_ne) * r_star)[..., None] * safe_normalize(w_t)
+    return -(mu_r * jnp.abs(f_ne) * r_star) * safe_normalize(w_t)
 
 
 def rolling_epsd(m_spring, w_t, n, k_n, mu_r, r_star, f_ne, inertia_r, eta_r, dt):
     """EPSD rolling resistance (LIGGGHTS rolling_model_epsd). Returns (torque on i, new spring)."""
     k_r = 2.25 * k_n * (mu_r * r_star) ** 2
-    m_spring = m_spring - _dot(m_spring, n)[..., None] * n - (k_r * dt)[..., None] * w_t
+    m_spring = m_spring - _dot(m_spring, n) * n - (k_r * dt) * w_t
     m_max = mu_r * r_star * jnp.abs(f_ne)
     mag = safe_norm(m_spring)
     full = mag > m_max
     scale = jnp.where(full, m_max / jnp.where(full, mag, 1.0), 1.0)
-    m_spring = m_spring * scale[..., None]
+    m_spring = m_spring * scale
     c_r = 2.0 * eta_r * safe_sqrt(inertia_r * k_r)
-    torque = m_spring - jnp.where(full, 0.0, c_r)[..., None] * w_t
+    torque = m_spring - jnp.where(full, 0.0, c_r) * w_t
     return torque, m_spring
 
 
@@ -311,8 +322,8 @@ def contact_law(geom: ContactGeometry, mat: PairMaterial, xi, m_roll, dt, featur
     Args:
       geom: :class:`ContactGeometry` of the batch.
       mat: :class:`PairMaterial` (scalars or arrays broadcasting to the batch).
-      xi: tangential spring [..., 3] m (ignored without friction).
-      m_roll: EPSD rolling spring [..., 3] N m (ignored unless ``rolling="epsd"``).
+      xi: tangential spring [3, ...] m (ignored without friction).
+      m_roll: EPSD rolling spring [3, ...] N m (ignored unless ``rolling="epsd"``).
       dt: time step [s] (history increments; 0 evaluates forces without advancing history).
       features: static :class:`Features`.
 
@@ -342,23 +353,23 @@ def contact_law(geom: ContactGeometry, mat: PairMaterial, xi, m_roll, dt, featur
     if features.damping:
         f_n = f_n + damping_coefficient(mat.beta, s_n, m_star) * v_n
     f_n = jnp.where(active, f_n, 0.0)
-    force = -f_n[..., None] * n
+    force = -f_n * n
 
     if features.friction:
-        v_t = geom.v_rel - v_n[..., None] * n
+        v_t = geom.v_rel - v_n * n
         s_t = 8.0 * mat.g_star * a
         gamma_t = damping_coefficient(mat.beta, s_t, m_star) if features.damping else None
         f_cap = mat.mu_s * jnp.abs(f_rep)
         f_t, xi_new = mindlin_tangential(xi, v_t, n, s_t, gamma_t, f_cap, dt)
-        force = force + jnp.where(active[..., None], f_t, 0.0)
-        xi_new = jnp.where(active[..., None], xi_new, 0.0)
+        force = force + jnp.where(active, f_t, 0.0)
+        xi_new = jnp.where(active, xi_new, 0.0)
     else:
         xi_new = xi
 
     torque_r = zeros3
     m_new = m_roll
     if features.rolling != "none":
-        w_t = geom.w_rel - _dot(geom.w_rel, n)[..., None] * n
+        w_t = geom.w_rel - _dot(geom.w_rel, n) * n
         if features.rolling == "cdt":
             torque_r = rolling_cdt(w_t, mat.mu_r, f_rep, r_star)
         else:
@@ -366,7 +377,7 @@ def contact_law(geom: ContactGeometry, mat: PairMaterial, xi, m_roll, dt, featur
             torque_r, m_new = rolling_epsd(
                 m_roll, w_t, n, k_n, mat.mu_r, r_star, f_rep, geom.inertia_r, mat.eta_r, dt
             )
-            m_new = jnp.where(active[..., None], m_new, 0.0)
-        torque_r = jnp.where(active[..., None], torque_r, 0.0)
+            m_new = jnp.where(active, m_new, 0.0)
+        torque_r = jnp.where(active, torque_r, 0.0)
 
     return ContactResult(force, torque_r, xi_new, m_new, active, f_n)

@@ -39,6 +39,7 @@ from jaxregolith.dem.contact import (
     ContactGeometry,
     Features,
     contact_law,
+    cross,
     hertz_energy,
     jkr_scale,
     safe_norm,
@@ -223,10 +224,6 @@ def check_timestep(dt, params: DEMParams, radius, max_fraction: float = MAX_DT_F
 # --------------------------------------------------------------------------------------------
 
 
-def _cross(a, b):
-    return jnp.cross(a, b)
-
-
 def _derived(particles: Particles, params: DEMParams):
     m, inertia = mass_and_inertia(particles.radius, params.density)
     return m, inertia
@@ -236,33 +233,36 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
                    config: DEMConfig, walls, t, derived, dt_hist):
     """All contact forces and torques, with gravity, for one configuration.
 
+    Internally vectors are component-first ([3, P] per pair, [3, N, S] per wall slot).
+
     Args:
       particles: positions/velocities to evaluate at (velocities: the half-step ones).
       pairs: :class:`PairList` (its histories are the previous step's).
-      wall_tangential, wall_rolling: per-wall history tuples.
+      wall_tangential, wall_rolling: per-wall history tuples ([3, N, S] each).
       params, config, walls: the scene. t: time [s]. derived: (mass [N], inertia [N]).
       dt_hist: time step used to advance the springs (0: evaluate without advancing).
 
-    Returns: (force [N,3], torque [N,3], (tangential [P,3], rolling [P,3]),
+    Returns: (force [N,3], torque [N,3], (tangential [3,P], rolling [3,P]),
       (wall_tangential, wall_rolling), StepOutput).
     """
     features = config.features
     box = config.box
-    pos, vel, omega, radius, mobile = (particles.pos, particles.vel, particles.omega,
-                                       particles.radius, particles.mobile)
-    n = pos.shape[0]
-    dtype = pos.dtype
+    radius, mobile = particles.radius, particles.mobile
+    pos_t, vel_t, omega_t = particles.pos.T, particles.vel.T, particles.omega.T  # [3, N]
+    n = radius.shape[0]
+    dtype = radius.dtype
     mass, _ = derived
     epsd = features.rolling == "epsd"
+    rolling_on = features.rolling != "none"
 
     # ---- particle--particle -----------------------------------------------------------------
     i, j = pairs.i, pairs.j
     valid = i < n
     i_s = jnp.where(valid, i, 0)
     j_s = jnp.where(valid, j, 0)
-    dx = box.displacement(pos[i_s], pos[j_s])
+    dx = box.displacement(pos_t[:, i_s], pos_t[:, j_s], axis=0)
     dist = safe_norm(dx)
-    nrm = dx / jnp.where(dist > 0, dist, 1.0)[:, None]
+    nrm = dx / jnp.where(dist > 0, dist, 1.0)
     ri, rj = radius[i_s], radius[j_s]
     delta = ri + rj - dist
     mi, mj = mass[i_s], mass[j_s]
@@ -271,8 +271,9 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     r_star = ri * rj / (ri + rj)
     li = ri - 0.5 * delta
     lj = rj - 0.5 * delta
-    wi, wj = omega[i_s], omega[j_s]
-    v_rel = (vel[i_s] - vel[j_s] + _cross(wi, li[:, None] * nrm) + _cross(wj, lj[:, None] * nrm))
+    wi, wj = omega_t[:, i_s], omega_t[:, j_s]
+    # omega_i x (li n) + omega_j x (lj n) = (li omega_i + lj omega_j) x n
+    v_rel = vel_t[:, i_s] - vel_t[:, j_s] + cross(li * wi + lj * wj, nrm)
     if epsd:
         ai, aj = mi * ri**2, mj * rj**2
         inertia_r = 1.4 * ai * aj / (ai + aj)
@@ -282,17 +283,18 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     mat = pair_material(params.particle, params.particle, params.pp)
     res = contact_law(geom, mat, pairs.tangential, pairs.rolling, dt_hist, features)
     f = res.force
-    nxf = _cross(nrm, f)
-    tau_i = li[:, None] * nxf
-    tau_j = lj[:, None] * nxf
-    if features.rolling != "none":
+    if features.friction:
+        nxf = cross(nrm, f)
+        tau_i = li * nxf
+        tau_j = lj * nxf
+    else:
+        tau_i = tau_j = jnp.zeros_like(f)
+    if rolling_on:
         tau_i = tau_i + res.torque_r
         tau_j = tau_j - res.torque_r
-    data = jnp.concatenate(
-        [jnp.concatenate([f, tau_i], axis=1), jnp.concatenate([-f, tau_j], axis=1)], axis=0
-    )
+    data = jnp.concatenate([jnp.concatenate([f, tau_i]), jnp.concatenate([-f, tau_j])], axis=1)
     seg = jnp.concatenate([i, j])
-    summed = jax.ops.segment_sum(data, seg, num_segments=n + 1)[:n]
+    summed = jax.ops.segment_sum(data.T, seg, num_segments=n + 1)[:n]  # [N, 6]
     force, torque = summed[:, :3], summed[:, 3:]
     n_contacts = jnp.sum(res.active, dtype=jnp.int32)
     max_overlap = jnp.max(jnp.where(res.active, delta, 0.0))
@@ -300,30 +302,33 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     # ---- walls and bodies -------------------------------------------------------------------
     wall_f, wall_t, new_wt, new_wr = [], [], [], []
     for w, wall in enumerate(walls):
-        wc = wall.contacts(pos, radius, t)
+        wc = wall.contacts(particles.pos, radius, t)
         wm = params.walls[wall.material]
         wmat = pair_material(params.particle, wm.elastic, wm.interaction)
-        lever = wc.point - pos[:, None, :]
-        r_b = jnp.broadcast_to(radius[:, None], wc.overlap.shape)
-        m_b = jnp.broadcast_to(mass[:, None], wc.overlap.shape)
-        wv = jnp.broadcast_to(omega[:, None, :], wc.normal.shape)
-        vw_rel = vel[:, None, :] + _cross(wv, lever) - wc.velocity
-        ww_rel = wv - wc.angular_velocity
+        normal = jnp.moveaxis(wc.normal, -1, 0)  # [3, N, S]
+        point = jnp.moveaxis(wc.point, -1, 0)
+        lever = point - pos_t[:, :, None]
+        shape = wc.overlap.shape
+        r_b = jnp.broadcast_to(radius[:, None], shape)
+        m_b = jnp.broadcast_to(mass[:, None], shape)
+        wv = jnp.broadcast_to(omega_t[:, :, None], (3,) + shape)
+        vw_rel = vel_t[:, :, None] + cross(wv, lever) - jnp.moveaxis(wc.velocity, -1, 0)
+        ww_rel = wv - jnp.moveaxis(wc.angular_velocity, -1, 0)
         wvalid = wc.valid & mobile[:, None]
         inertia_rw = 1.4 * m_b * r_b**2 if epsd else r_b
-        wgeom = ContactGeometry(wc.normal, wc.overlap, wvalid, vw_rel, ww_rel, r_b, m_b, inertia_rw)
+        wgeom = ContactGeometry(normal, wc.overlap, wvalid, vw_rel, ww_rel, r_b, m_b, inertia_rw)
         wres = contact_law(wgeom, wmat, wall_tangential[w], wall_rolling[w], dt_hist, features)
-        fw = wres.force  # on the particles [N, S, 3]
-        tw = _cross(lever, fw)
-        if features.rolling != "none":
+        fw = wres.force  # on the particles [3, N, S]
+        tw = cross(lever, fw)
+        if rolling_on:
             tw = tw + wres.torque_r
-        force = force + jnp.sum(fw, axis=1)
-        torque = torque + jnp.sum(tw, axis=1)
+        force = force + jnp.sum(fw, axis=2).T
+        torque = torque + jnp.sum(tw, axis=2).T
         center = jnp.asarray(wall.torque_center, dtype)
-        wall_f.append(-jnp.sum(fw, axis=(0, 1)))
-        body_t = -jnp.sum(_cross(wc.point - center, fw), axis=(0, 1))
-        if features.rolling != "none":
-            body_t = body_t - jnp.sum(wres.torque_r, axis=(0, 1))
+        wall_f.append(-jnp.sum(fw, axis=(1, 2)))
+        body_t = -jnp.sum(cross(point - center[:, None, None], fw), axis=(1, 2))
+        if rolling_on:
+            body_t = body_t - jnp.sum(wres.torque_r, axis=(1, 2))
         wall_t.append(body_t)
         new_wt.append(wres.tangential)
         new_wr.append(wres.rolling)
@@ -400,7 +405,7 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
                                capacity=pair_capacity, cell_capacity=cell_capacity)
     n = particles.n
     dtype = particles.pos.dtype
-    wt = tuple(jnp.zeros((n, w.n_slots, 3), dtype) for w in walls)
+    wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)
     state = DEMState(particles, pairs, wt, wt, jnp.int32(0), jnp.int32(OK))
     return _prime_jit(state, params, config, tuple(walls))
 
@@ -579,7 +584,7 @@ def energy(state: DEMState, params: DEMParams, config: DEMConfig, walls=()):
     i, j = state.pairs.i, state.pairs.j
     valid = i < n
     i_s, j_s = jnp.where(valid, i, 0), jnp.where(valid, j, 0)
-    d = safe_norm(config.box.displacement(p.pos[i_s], p.pos[j_s]))
+    d = safe_norm(config.box.displacement(p.pos[i_s], p.pos[j_s]), axis=-1)
     delta = jnp.where(valid, p.radius[i_s] + p.radius[j_s] - d, 0.0)
     r_star = p.radius[i_s] * p.radius[j_s] / (p.radius[i_s] + p.radius[j_s])
     e_pp, _ = effective_moduli(params.particle, params.particle)

@@ -155,12 +155,13 @@ def _lex_lower_bound(oi, oj, qi, qj):
 
 
 def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int) -> tuple:
-    """Move per-pair history arrays from an old sorted list to a new one (zeros for new pairs)."""
+    """Move per-pair history arrays [3, P_old] from an old sorted list to a new one [3, P_new]
+    (zeros for pairs that are new)."""
     p_old = old_i.shape[0]
     idx = _lex_lower_bound(old_i, old_j, new_i, new_j)
     idx_c = jnp.minimum(idx, p_old - 1)
     found = (idx < p_old) & (old_i[idx_c] == new_i) & (old_j[idx_c] == new_j) & (new_i < n)
-    return tuple(jnp.where(found[:, None], h[idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
+    return tuple(jnp.where(found, h[:, idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
 
 
 def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
@@ -218,8 +219,8 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
         old = PairList(
             i=jnp.full((1,), n, jnp.int32),
             j=jnp.full((1,), n, jnp.int32),
-            tangential=jnp.zeros((1, 3), dtype),
-            rolling=jnp.zeros((1, 3), dtype),
+            tangential=jnp.zeros((3, 1), dtype),
+            rolling=jnp.zeros((3, 1), dtype),
             ref_pos=pos,
             needed=jnp.int32(0),
             cell_needed=jnp.int32(0),

@@ -71,8 +71,8 @@ class PairList:
 
     Attributes:
       i, j: [P] int32 particle indices (P: pair capacity).
-      tangential: [P, 3] Mindlin spring xi [m] of each pair.
-      rolling: [P, 3] EPSD rolling spring torque [N m] of each pair.
+      tangential: [3, P] Mindlin spring xi [m] of each pair (component-first).
+      rolling: [3, P] EPSD rolling spring torque [N m] of each pair.
       ref_pos: [N, 3] positions at the last build [m] (skin criterion).
       needed: int32, the largest number of pairs any build in this run needed (> P: overflow).
       cell_needed: int32, the largest cell occupancy seen (> cell_capacity: overflow).
@@ -108,8 +108,8 @@ class DEMState:
     Attributes:
       particles: :class:`Particles`.
       pairs: :class:`PairList`.
-      wall_tangential: tuple (one per wall) of [N, S, 3] particle--wall Mindlin springs [m].
-      wall_rolling: tuple (one per wall) of [N, S, 3] particle--wall EPSD springs [N m].
+      wall_tangential: tuple (one per wall) of [3, N, S] particle--wall Mindlin springs [m].
+      wall_rolling: tuple (one per wall) of [3, N, S] particle--wall EPSD springs [N m].
       step: int32 steps taken; time = step * dt.
       bad_step: int32, the first step whose result was not finite (:data:`OK` = -1 if none);
         from then on the state is held at the last finite one.

@@ -1,0 +1,187 @@
+"""DEM throughput: particle-steps per second on a settled bed, and reverse-mode cost.
+
+Scene (the issue's): 10,000 monodisperse spheres, d = 3 mm, rho = 2900 kg/m^3, G = 1.35e7 Pa,
+nu = 0.39, e = 0.84, mu_s = 0.75, mu_r = 0.6 (constant directional torque), JKR off; box
+0.07 m x 0.07 m periodic in x and y, floor wall at z = 0, g = 9.81 m/s^2 down, dt = 1.5e-5 s.
+The bed is first settled (with extra damping, e = 0.2, to save time; then the scene's exact
+parameters are restored), sorted by cell for memory locality, and 5000 steps are timed.
+
+Variants timed, float32 and float64: the scene as given (CDT, no JKR); no rolling friction; CDT
+with JKR (Gamma = 0.1 J/m^2). Reverse mode: gradient of a loss after a 1000-step rollout of a
+smaller settled bed w.r.t. all parameters, with and without chunk checkpointing; peak memory
+is XLA's compiled temp allocation for the gradient (plus arguments and outputs).
+
+    PYTHONPATH=src python benchmarks/dem_throughput.py --json out.json [--timed-steps 5000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxregolith import dem  # noqa: E402
+from jaxregolith.dem.integrate import _rollout_jit  # noqa: E402
+
+D = 3e-3
+R = D / 2
+SIDE = 0.07
+DT = 1.5e-5
+
+
+def scene_params(dtype, restitution=0.84, gamma=0.0):
+    solid = dem.Elastic(1.35e7, 0.39)
+    inter = dem.Interaction(restitution, 0.75, 0.6, gamma)
+    return dem.DEMParams(solid, 2900.0, inter, {"floor": dem.WallMaterial(solid, inter)},
+                         (0.0, 0.0, -9.81)).astype(dtype)
+
+
+def lattice(n, seed=0):
+    per_side = int(SIDE / (1.05 * D))
+    spacing = SIDE / per_side
+    layers = math.ceil(n / per_side**2)
+    g = np.stack(np.meshgrid(np.arange(per_side), np.arange(per_side), np.arange(layers),
+                             indexing="ij"), -1).reshape(-1, 3)
+    g = g[np.lexsort((g[:, 0], g[:, 1], g[:, 2]))][:n]
+    rng = np.random.default_rng(seed)
+    pos = (g + 0.5) * spacing
+    pos[:, 2] = R + 0.2e-3 + g[:, 2] * 1.05 * D
+    pos[:, :2] += rng.uniform(-0.1, 0.1, (n, 2)) * (spacing - D)
+    return pos
+
+
+def box_for(height):
+    return dem.Box((0.0, 0.0, 0.0), (SIDE, SIDE, height), (True, True, False))
+
+
+def settle(n, steps, side=SIDE):
+    pos = lattice(n)
+    height = float(pos[:, 2].max() + D)
+    params = scene_params(jnp.float64, restitution=0.2)
+    parts = dem.make_particles(jnp.asarray(pos), R)
+    cfg = dem.make_config(DT, box_for(height), parts.radius, params, rolling="cdt")
+    walls = (dem.floor(0.0),)
+    state = dem.init_state(parts, params, cfg, walls)
+    t0 = time.perf_counter()
+    res = dem.simulate(state, params, cfg, walls, steps, chunk=1000)
+    ke = float(dem.energy(res.state, params, cfg, walls)["kinetic"])
+    print(f"settled {n} particles for {steps} steps in {time.perf_counter() - t0:.1f} s "
+          f"(kinetic energy {ke:.3g} J, {res.reallocations} reallocations)", flush=True)
+    pos = np.asarray(res.state.particles.pos)
+    parts = dem.make_particles(jnp.asarray(pos), R)
+    parts, _ = dem.sort_by_cell(parts, box_for(height), 2 * R * 1.1)
+    return parts, height
+
+
+def time_forward(parts, height, dtype, rolling, cohesion, steps):
+    gamma = 0.1 if cohesion == "jkr" else 0.0
+    params = scene_params(dtype, gamma=gamma)
+    p = jax.tree_util.tree_map(lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating)
+                               else a, parts)
+    cfg = dem.make_config(DT, box_for(height), np.asarray(p.radius, np.float64), params,
+                          rolling=rolling, cohesion=cohesion)
+    walls = (dem.floor(0.0, dtype=dtype),)
+    state = dem.init_state(p, params, cfg, walls)
+    warm = 50
+    s, _ = _rollout_jit(state, params, cfg, walls, n_steps=warm)  # compile
+    jax.block_until_ready(s)
+    s, _ = _rollout_jit(state, params, cfg, walls, n_steps=steps)  # compile the timed length
+    jax.block_until_ready(s)
+    t0 = time.perf_counter()
+    s, out = _rollout_jit(s, params, cfg, walls, n_steps=steps)
+    jax.block_until_ready(s)
+    wall = time.perf_counter() - t0
+    assert not bool(s.pairs.overflow), "pair list overflowed during the timed run"
+    assert int(s.bad_step) == -1, "non-finite state during the timed run"
+    rate = p.n * steps / wall
+    return dict(dtype=jnp.dtype(dtype).name, rolling=rolling, cohesion=cohesion, steps=steps,
+                seconds=wall, particle_steps_per_s=rate, pairs=int(s.pairs.capacity),
+                rebuilds=int(s.pairs.n_builds - state.pairs.n_builds))
+
+
+def reverse_mode(n, steps, chunk):
+    parts, height = settle(n, 4000)
+    params = scene_params(jnp.float64)
+    cfg = dem.make_config(DT, box_for(height), np.asarray(parts.radius), params, rolling="cdt")
+    walls = (dem.floor(0.0),)
+    state = dem.init_state(parts, params, cfg, walls)
+
+    def loss(prm, k, ck):
+        s, out = dem.rollout(state, prm, cfg, walls, k, checkpoint_every=ck)
+        return jnp.sum(s.particles.pos[:, 2]) + jnp.mean(out.wall_force[:, 0, 2])
+
+    rows = []
+    for k, ck in ((steps // 4, None), (steps // 2, None), (steps, None),
+                  (steps // 4, chunk // 2), (steps // 2, chunk // 2 + chunk // 4), (steps, chunk)):
+        if ck is not None:
+            ck = max(1, ck)
+            while k % ck:
+                ck -= 1
+        g = jax.jit(jax.grad(loss), static_argnums=(1, 2))
+        comp = g.lower(params, k, ck).compile()
+        mem = comp.memory_analysis()
+        peak = None
+        if mem is not None:
+            peak = int(mem.temp_size_in_bytes + mem.argument_size_in_bytes + mem.output_size_in_bytes)
+        t0 = time.perf_counter()
+        gr = comp(params)
+        jax.block_until_ready(gr)
+        wall = time.perf_counter() - t0
+        rows.append(dict(steps=k, checkpoint_every=ck, seconds=wall, peak_bytes=peak,
+                         grad_density=float(gr.density)))
+        print(f"  reverse {k:5d} steps, checkpoint_every={ck}: {wall:7.2f} s, "
+              f"peak {peak / 2**20 if peak else float('nan'):8.1f} MiB", flush=True)
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", metavar="PATH")
+    ap.add_argument("--timed-steps", type=int, default=5000)
+    ap.add_argument("--settle-steps", type=int, default=12000)
+    ap.add_argument("--n", type=int, default=10_000)
+    ap.add_argument("--reverse-n", type=int, default=500)
+    ap.add_argument("--reverse-steps", type=int, default=1000)
+    ap.add_argument("--skip-reverse", action="store_true")
+    ap.add_argument("--variants", default="scene,norolling,jkr")
+    args = ap.parse_args(argv)
+
+    print(f"jax {jax.__version__}, devices {jax.devices()}, cpu count {os.cpu_count()}")
+    parts, height = settle(args.n, args.settle_steps)
+    variants = {"scene": ("cdt", "none"), "norolling": ("none", "none"), "jkr": ("cdt", "jkr")}
+    rows = []
+    print(f"{'dtype':<8} {'rolling':<8} {'cohesion':<9} {'particle-steps/s':>17} {'s':>8} {'pairs':>7}")
+    for dtype in (jnp.float32, jnp.float64):
+        for v in args.variants.split(","):
+            rolling, cohesion = variants[v]
+            r = time_forward(parts, height, dtype, rolling, cohesion, args.timed_steps)
+            r["variant"] = v
+            rows.append(r)
+            print(f"{r['dtype']:<8} {rolling:<8} {cohesion:<9} {r['particle_steps_per_s']:>17.3e} "
+                  f"{r['seconds']:>8.2f} {r['pairs']:>7d}", flush=True)
+    result = {"n_particles": args.n, "timed_steps": args.timed_steps, "forward": rows}
+    for r in rows:
+        if r["variant"] == "scene":
+            result[f"particle_steps_per_s_{'f32' if r['dtype'] == 'float32' else 'f64'}"] = \
+                r["particle_steps_per_s"]
+    if not args.skip_reverse:
+        print(f"reverse mode, {args.reverse_n} particles:")
+        result["reverse"] = reverse_mode(args.reverse_n, args.reverse_steps,
+                                         int(round(math.sqrt(args.reverse_steps))))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result, fh, indent=2)
+    return result
+
+
+if __name__ == "__main__":
+    main()

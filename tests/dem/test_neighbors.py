@@ -1,0 +1,97 @@
+"""Cell list and half pair list: exactness against brute force, overflow, history remap."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith.dem import neighbors
+from jaxregolith.dem.boundaries import Box
+
+BOX = Box((0.0, 0.0, 0.0), (0.02, 0.02, 0.015), (True, True, False))
+CUT = 3.3e-3
+
+
+def _random(n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform([0, 0, -0.002], [0.02, 0.02, 0.017], (n, 3))  # some outside in z
+    return jnp.asarray(pos)
+
+
+def _brute(pos, mobile, box, cut):
+    pos = np.asarray(pos)
+    mobile = np.asarray(mobile)
+    d = pos[None, :, :] - pos[:, None, :]
+    L = np.asarray(box.length)
+    for k in range(3):
+        if box.periodic[k]:
+            d[..., k] -= L[k] * np.round(d[..., k] / L[k])
+    close = np.sum(d * d, -1) < cut**2
+    close &= np.triu(np.ones_like(close), 1).astype(bool)
+    close &= mobile[:, None] | mobile[None, :]
+    return {(int(a), int(b)) for a, b in zip(*np.nonzero(close))}
+
+
+def _listed(pl, n):
+    i, j = np.asarray(pl.i), np.asarray(pl.j)
+    return {(int(a), int(b)) for a, b in zip(i, j) if a < n}
+
+
+def test_pair_list_equals_brute_force_periodic():
+    pos = _random()
+    mobile = jnp.ones(pos.shape[0], bool)
+    pl = neighbors.allocate(pos, mobile, BOX, CUT)
+    assert not bool(pl.overflow)
+    assert _listed(pl, pos.shape[0]) == _brute(pos, np.ones(pos.shape[0], bool), BOX, CUT)
+    # sorted by (i, j), i < j, padding at the end
+    i, j = np.asarray(pl.i), np.asarray(pl.j)
+    keys = list(zip(i, j))
+    assert keys == sorted(keys)
+    assert np.all((i < j) | (i == pos.shape[0]))
+
+
+def test_frozen_pairs_excluded():
+    pos = _random(seed=1)
+    n = pos.shape[0]
+    mobile = np.arange(n) % 3 == 0
+    pl = neighbors.allocate(pos, jnp.asarray(mobile), BOX, CUT)
+    listed = _listed(pl, n)
+    assert listed == _brute(pos, mobile, BOX, CUT)
+    assert all(mobile[a] or mobile[b] for a, b in listed)
+
+
+def test_overflow_is_flagged_not_silent():
+    pos = _random()
+    mobile = jnp.ones(pos.shape[0], bool)
+    full = neighbors.allocate(pos, mobile, BOX, CUT)
+    small = neighbors.allocate(pos, mobile, BOX, CUT, capacity=5)
+    assert bool(small.overflow) and int(small.needed) == int(full.needed)
+    cells = neighbors.allocate(pos, mobile, BOX, CUT, cell_capacity=1)
+    assert bool(cells.overflow) and int(cells.cell_needed) > 1
+
+
+def test_history_follows_pair_across_rebuild():
+    pos = _random(seed=2)
+    n = pos.shape[0]
+    mobile = jnp.ones(n, bool)
+    pl = neighbors.allocate(pos, mobile, BOX, CUT)
+    i, j = np.asarray(pl.i), np.asarray(pl.j)
+    hist = np.where(i < n, i * 1000.0 + j, 0.0)
+    tan = jnp.asarray(np.stack([hist, -hist, 2 * hist]))
+    pl = pl.__class__(**{**pl.__dict__, "tangential": tan})
+    moved = pos + 1e-4  # shifts the pair set a little (and wraps nothing important)
+    new = neighbors.rebuild(pl, moved, mobile, BOX, CUT, capacity=pl.capacity + 7)
+    ni, nj = np.asarray(new.i), np.asarray(new.j)
+    t = np.asarray(new.tangential)
+    old = set(zip(i[i < n].tolist(), j[i < n].tolist()))
+    for k in range(len(ni)):
+        if ni[k] >= n:
+            assert np.all(t[:, k] == 0)
+        elif (ni[k], nj[k]) in old:
+            assert t[0, k] == ni[k] * 1000.0 + nj[k] and t[2, k] == 2 * t[0, k]
+        else:
+            assert np.all(t[:, k] == 0)
+
+
+def test_too_small_periodic_box_raises():
+    with pytest.raises(ValueError, match="periodic box side x"):
+        neighbors.cell_grid(Box((0, 0, 0), (0.005, 0.02, 0.02), (True, True, False)), CUT)
