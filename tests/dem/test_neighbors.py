@@ -1,5 +1,6 @@
 """Cell list and half pair list: exactness against brute force, overflow, history remap."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -79,7 +80,8 @@ def test_history_follows_pair_across_rebuild():
     tan = jnp.asarray(np.stack([hist, -hist, 2 * hist]))
     pl = pl.__class__(**{**pl.__dict__, "tangential": tan})
     moved = pos + 1e-4  # shifts the pair set a little (and wraps nothing important)
-    new = neighbors.rebuild(pl, moved, mobile, BOX, CUT, capacity=pl.capacity + 7)
+    rebuild = jax.jit(neighbors.rebuild, static_argnums=(3, 4, 5, 6))
+    new = rebuild(pl, moved, mobile, BOX, CUT, pl.capacity + 7)
     ni, nj = np.asarray(new.i), np.asarray(new.j)
     t = np.asarray(new.tangential)
     old = set(zip(i[i < n].tolist(), j[i < n].tolist()))

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxregolith._validate import check_range
 from jaxregolith.params import read_table, resolve_gravity
@@ -156,8 +157,9 @@ class DEMParams:
         for name, wm in self.walls.items():
             wm.validate(f"walls[{name!r}].")
         check_range("gravity", self.gravity, -1e3, 1e3, unit="m/s^2")
-        if jnp.shape(self.gravity) != (3,):
-            raise ValueError(f"gravity must be a 3-vector in m/s^2, got shape {jnp.shape(self.gravity)}")
+        shape = np.shape(np.asarray(self.gravity))
+        if shape != (3,):
+            raise ValueError(f"gravity must be a 3-vector in m/s^2, got shape {shape}")
         return self
 
 

@@ -1,0 +1,185 @@
+"""Integration, driver safety nets (overflow, divergence, dt), frozen particles, outputs."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith import dem
+from jaxregolith.dem.validate import RADIUS, _lattice, uniform_params
+
+SIDE = 0.0105
+BOX = dem.Box((0, 0, 0), (SIDE, SIDE, 0.03), (True, True, False))
+
+
+def _scene(dtype=jnp.float64, rolling="cdt", skin=None, mobile=None, **kw):
+    params = uniform_params(restitution=0.5, static_friction=0.5, rolling_friction=0.3,
+                            gravity=(0.0, 0.0, -9.81), dtype=dtype)
+    pos, rng = _lattice(3, 3, 3, SIDE / 3, RADIUS + 2e-4, 2e-4, seed=3, dtype=dtype)
+    vel = jnp.asarray(rng.normal(0, 0.05, pos.shape) + [0.0, 0.0, -0.3], dtype)
+    omega = jnp.asarray(rng.normal(0, 5.0, pos.shape), dtype)
+    parts = dem.make_particles(pos, RADIUS, vel=vel, omega=omega, mobile=mobile)
+    cfg = dem.make_config(1.5e-5, BOX, np.asarray(parts.radius, np.float64), params,
+                          rolling=rolling, skin=skin)
+    walls = (dem.floor(0.0, dtype=dtype),)
+    state = dem.init_state(parts, params, cfg, walls, **kw)
+    return state, params, cfg, walls
+
+
+N_STEPS = 1200
+CHUNK = 400  # every run in this file uses this chunk and these capacities, so they share compiles
+CAP = dict(pair_capacity=400, cell_capacity=12)
+
+
+@pytest.fixture(scope="module")
+def reference_run():
+    # generous fixed capacities: no reallocation in the reference
+    state, params, cfg, walls = _scene(**CAP)
+    return dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK), (state, params, cfg, walls)
+
+
+def test_scene_has_contacts_and_rebuilds(reference_run):
+    res, _ = reference_run
+    assert res.outputs.n_contacts[-1] > 10
+    assert int(res.state.pairs.n_builds) > 1
+    assert res.reallocations == 0
+
+
+def test_too_small_capacity_gives_same_trajectory(reference_run):
+    ref, _ = reference_run
+    state, params, cfg, walls = _scene(pair_capacity=3, cell_capacity=1)
+    assert bool(state.pairs.overflow)
+    res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
+    assert res.reallocations >= 1
+    assert res.state.pairs.capacity >= int(res.state.pairs.needed)
+    # Same trajectory up to round-off: the capacity changes the array sizes, hence XLA's
+    # summation order in the force scatter (1e-16 relative), which 1200 steps of collisions
+    # amplify; a missed contact would show as a difference of order the overlap (1e-6 m).
+    pos_scale = SIDE
+    for a, b, scale in ((res.state.particles.pos, ref.state.particles.pos, pos_scale),
+                        (res.state.particles.vel, ref.state.particles.vel, 0.3)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-8 * scale)
+    weight = float(np.mean(ref.outputs.wall_force[-100:, 0, 2]))
+    np.testing.assert_allclose(res.outputs.wall_force[:, 0, 2], ref.outputs.wall_force[:, 0, 2],
+                               rtol=0, atol=1e-6 * abs(weight))
+
+
+def test_history_follows_pairs_across_rebuilds(reference_run):
+    # a tiny skin rebuilds the list almost every step; the trajectory must not change
+    ref, _ = reference_run
+    state, params, cfg, walls = _scene(skin=2e-6, **CAP)
+    res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
+    assert int(res.state.pairs.n_builds) > 5 * int(ref.state.pairs.n_builds)
+    np.testing.assert_allclose(np.asarray(res.state.particles.pos),
+                               np.asarray(ref.state.particles.pos), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(res.state.particles.omega),
+                               np.asarray(ref.state.particles.omega), rtol=1e-10, atol=1e-9)
+
+
+def test_second_run_does_not_recompile(reference_run):
+    _, (state, params, cfg, walls) = reference_run
+    before = dem.trace_count()
+    dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
+    # new parameter values, same shapes: no new trace either
+    p2 = uniform_params(restitution=0.6, static_friction=0.4, rolling_friction=0.2,
+                        gravity=(0.0, 0.0, -1.633))
+    dem.simulate(state, p2, cfg, walls, N_STEPS, chunk=CHUNK)
+    assert dem.trace_count() == before
+
+
+def test_divergence_reported_with_step(reference_run):
+    _, (state, params, cfg, walls) = reference_run
+    res = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK)
+    p = res.state.particles
+    bad = res.state.replace(particles=p.__class__(**{**p.__dict__, "vel": p.vel.at[4, 2].set(jnp.nan)}))
+    with pytest.raises(dem.DEMDivergenceError, match=f"non-finite at step {CHUNK + 1}") as info:
+        dem.simulate(bad, params, cfg, walls, CHUNK, chunk=CHUNK)
+    assert info.value.step == CHUNK + 1
+    held = info.value.state
+    assert int(held.step) == CHUNK  # held at the last finite state, not carried on
+    assert np.all(np.isfinite(np.asarray(held.particles.pos)))
+
+
+def test_timestep_beyond_bound_refused():
+    params = uniform_params()
+    t_r = dem.rayleigh_time(RADIUS, 2900.0, 1.35e7, 0.39)
+    assert float(t_r) == pytest.approx(7.346e-5, rel=1e-3)  # the notes' 7.4e-5 s example
+    assert dem.suggest_timestep(params, [RADIUS]) == pytest.approx(0.2 * float(t_r))
+    with pytest.raises(ValueError, match="exceeds the stability bound"):
+        dem.make_config(0.5 * float(t_r), BOX, [RADIUS], params)
+
+
+def test_bad_parameters_raise_naming_them():
+    with pytest.raises(ValueError, match=r"pp.restitution = 0 is outside the valid range \(0, 1\]"):
+        uniform_params(restitution=0.0).validate()
+    with pytest.raises(ValueError, match="density"):
+        uniform_params(density=-1.0).validate()
+    with pytest.raises(ValueError, match="surface_energy"):
+        dem.make_config(1e-6, BOX, [RADIUS], uniform_params(), cohesion="jkr")
+    with pytest.raises(ValueError, match="rolling"):
+        dem.make_config(1e-6, BOX, [RADIUS], uniform_params(), rolling="epsd2")
+
+
+def test_float32_run_keeps_dtype_and_matches_float64(reference_run):
+    ref, _ = reference_run
+    _, (s64, p64, c64, w64) = reference_run
+    state, params, cfg, walls = _scene(dtype=jnp.float32, **CAP)
+    res = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK)
+    for leaf in jax.tree_util.tree_leaves(res.state):
+        if jnp.issubdtype(leaf.dtype, jnp.floating):
+            assert leaf.dtype == jnp.float32
+    r64 = dem.simulate(s64, p64, c64, w64, CHUNK, chunk=CHUNK)
+    np.testing.assert_allclose(np.asarray(res.state.particles.pos, np.float64),
+                               np.asarray(r64.state.particles.pos), atol=2e-6)
+
+
+def test_frozen_particles_stay_and_still_push():
+    n = 27
+    mobile = np.ones(n, bool)
+    mobile[::3] = False  # the bottom layer (the lattice runs z fastest)
+    state, params, cfg, walls = _scene(mobile=jnp.asarray(mobile), **CAP)
+    pos0 = np.asarray(state.particles.pos)
+    res = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK)
+    pos = np.asarray(res.state.particles.pos)
+    np.testing.assert_array_equal(pos[~mobile], pos0[~mobile])
+    assert np.all(np.linalg.norm(pos[mobile] - pos0[mobile], axis=1) > 0)
+    i, j = np.asarray(res.state.pairs.i), np.asarray(res.state.pairs.j)
+    ok = i < n
+    assert np.all(mobile[i[ok]] | mobile[j[ok]])
+
+
+def test_wall_force_and_torque_of_resting_sphere():
+    params = uniform_params(restitution=0.3, static_friction=0.5, gravity=(0.0, 0.0, -9.81))
+    m, _ = dem.mass_and_inertia(RADIUS, 2900.0)
+    e_star, _ = dem.effective_moduli(params.particle, params.particle)
+    w = float(m) * 9.81
+    d_eq = (3 * w / (4 * float(e_star) * math.sqrt(RADIUS))) ** (2 / 3)
+    x0, y0 = 0.004, 0.007
+    parts = dem.make_particles(jnp.asarray([[x0, y0, RADIUS - d_eq]]), RADIUS)
+    cfg = dem.make_config(1.5e-5, BOX, [RADIUS], params)
+    walls = (dem.floor(0.0),)
+    res = dem.simulate(dem.init_state(parts, params, cfg, walls), params, cfg, walls, 100)
+    f = res.outputs.wall_force[-1, 0]
+    tq = res.outputs.wall_torque[-1, 0]
+    np.testing.assert_allclose(f, [0, 0, -w], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(tq, [-y0 * w, x0 * w, 0.0], rtol=1e-9, atol=1e-15)
+
+
+def test_checkpoint_file_roundtrip(tmp_path, reference_run):
+    _, (state, params, cfg, walls) = reference_run
+    path = tmp_path / "state.pkl"
+    res = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK, checkpoint_path=path,
+                       progress=True)
+    back = dem.load_state(path)
+    for a, b in zip(jax.tree_util.tree_leaves(back), jax.tree_util.tree_leaves(res.state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert back.pairs.cell_capacity == res.state.pairs.cell_capacity
+
+
+def test_moon_gravity_preset():
+    p = dem.table5_params(2500.0, gravity="moon")
+    np.testing.assert_allclose(np.asarray(p.gravity), [0, 0, -1.633])
+    with pytest.raises(ValueError, match="Table 5 level"):
+        dem.table5_params(2600.0)
