@@ -45,9 +45,9 @@ def scene_params(dtype, restitution=0.84, gamma=0.0):
                          (0.0, 0.0, -9.81)).astype(dtype)
 
 
-def lattice(n, seed=0):
-    per_side = int(SIDE / (1.05 * D))
-    spacing = SIDE / per_side
+def lattice(n, side=SIDE, seed=0):
+    per_side = int(side / (1.05 * D))
+    spacing = side / per_side
     layers = math.ceil(n / per_side**2)
     g = np.stack(np.meshgrid(np.arange(per_side), np.arange(per_side), np.arange(layers),
                              indexing="ij"), -1).reshape(-1, 3)
@@ -59,16 +59,16 @@ def lattice(n, seed=0):
     return pos
 
 
-def box_for(height):
-    return dem.Box((0.0, 0.0, 0.0), (SIDE, SIDE, height), (True, True, False))
+def box_for(height, side=SIDE):
+    return dem.Box((0.0, 0.0, 0.0), (side, side, height), (True, True, False))
 
 
 def settle(n, steps, side=SIDE):
-    pos = lattice(n)
+    pos = lattice(n, side)
     height = float(pos[:, 2].max() + D)
     params = scene_params(jnp.float64, restitution=0.2)
     parts = dem.make_particles(jnp.asarray(pos), R)
-    cfg = dem.make_config(DT, box_for(height), parts.radius, params, rolling="cdt")
+    cfg = dem.make_config(DT, box_for(height, side), parts.radius, params, rolling="cdt")
     walls = (dem.floor(0.0),)
     state = dem.init_state(parts, params, cfg, walls)
     t0 = time.perf_counter()
@@ -78,7 +78,7 @@ def settle(n, steps, side=SIDE):
           f"(kinetic energy {ke:.3g} J, {res.reallocations} reallocations)", flush=True)
     pos = np.asarray(res.state.particles.pos)
     parts = dem.make_particles(jnp.asarray(pos), R)
-    parts, _ = dem.sort_by_cell(parts, box_for(height), 2 * R * 1.1)
+    parts, _ = dem.sort_by_cell(parts, box_for(height, side), 2 * R * 1.1)
     return parts, height
 
 
@@ -108,10 +108,11 @@ def time_forward(parts, height, dtype, rolling, cohesion, steps):
                 rebuilds=int(s.pairs.n_builds - state.pairs.n_builds))
 
 
-def reverse_mode(n, steps, chunk):
-    parts, height = settle(n, 4000)
+def reverse_mode(n, steps, chunk, side):
+    parts, height = settle(n, 6000, side)
     params = scene_params(jnp.float64)
-    cfg = dem.make_config(DT, box_for(height), np.asarray(parts.radius), params, rolling="cdt")
+    cfg = dem.make_config(DT, box_for(height, side), np.asarray(parts.radius), params,
+                          rolling="cdt")
     walls = (dem.floor(0.0),)
     state = dem.init_state(parts, params, cfg, walls)
 
@@ -119,13 +120,18 @@ def reverse_mode(n, steps, chunk):
         s, out = dem.rollout(state, prm, cfg, walls, k, checkpoint_every=ck)
         return jnp.sum(s.particles.pos[:, 2]) + jnp.mean(out.wall_force[:, 0, 2])
 
-    rows = []
-    for k, ck in ((steps // 4, None), (steps // 2, None), (steps, None),
-                  (steps // 4, chunk // 2), (steps // 2, chunk // 2 + chunk // 4), (steps, chunk)):
-        if ck is not None:
-            ck = max(1, ck)
-            while k % ck:
-                ck -= 1
+    def sqrt_divisor(k):
+        return min((d for d in range(1, k + 1) if k % d == 0), key=lambda d: abs(d - math.sqrt(k)))
+
+    fwd = jax.jit(lambda prm: dem.rollout(state, prm, cfg, walls, steps)[0].particles.pos)
+    jax.block_until_ready(fwd(params))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fwd(params))
+    t_fwd = time.perf_counter() - t0
+    print(f"  forward {steps} steps: {t_fwd:.2f} s", flush=True)
+    rows = [dict(steps=steps, mode="forward", seconds=t_fwd)]
+    for k, ck in [(steps // 4, None), (steps // 2, None), (steps, None)] + [
+            (k, sqrt_divisor(k)) for k in (steps // 4, steps // 2, steps)]:
         g = jax.jit(jax.grad(loss), static_argnums=(1, 2))
         comp = g.lower(params, k, ck).compile()
         mem = comp.memory_analysis()
@@ -136,7 +142,8 @@ def reverse_mode(n, steps, chunk):
         gr = comp(params)
         jax.block_until_ready(gr)
         wall = time.perf_counter() - t0
-        rows.append(dict(steps=k, checkpoint_every=ck, seconds=wall, peak_bytes=peak,
+        rows.append(dict(steps=k, mode="reverse", checkpoint_every=ck, seconds=wall,
+                         peak_bytes=peak,
                          grad_density=float(gr.density)))
         print(f"  reverse {k:5d} steps, checkpoint_every={ck}: {wall:7.2f} s, "
               f"peak {peak / 2**20 if peak else float('nan'):8.1f} MiB", flush=True)
@@ -149,7 +156,8 @@ def main(argv=None):
     ap.add_argument("--timed-steps", type=int, default=5000)
     ap.add_argument("--settle-steps", type=int, default=12000)
     ap.add_argument("--n", type=int, default=10_000)
-    ap.add_argument("--reverse-n", type=int, default=500)
+    ap.add_argument("--reverse-n", type=int, default=1000)
+    ap.add_argument("--reverse-side", type=float, default=0.035)
     ap.add_argument("--reverse-steps", type=int, default=1000)
     ap.add_argument("--skip-reverse", action="store_true")
     ap.add_argument("--variants", default="scene,norolling,jkr")
@@ -176,7 +184,8 @@ def main(argv=None):
     if not args.skip_reverse:
         print(f"reverse mode, {args.reverse_n} particles:")
         result["reverse"] = reverse_mode(args.reverse_n, args.reverse_steps,
-                                         int(round(math.sqrt(args.reverse_steps))))
+                                         int(round(math.sqrt(args.reverse_steps))),
+                                         args.reverse_side)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)

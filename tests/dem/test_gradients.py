@@ -77,20 +77,23 @@ def test_first_order_gradients_match_finite_differences():
         assert grad[k] == pytest.approx(fd, rel=1e-5, abs=1e-7), name
 
 
-def test_first_and_second_order_forward_mode_check_grads():
-    # jax.test_util.check_grads: JVP and JVP-of-JVP against finite differences
-    f = jax.jit(lambda x: _loss(x, n_steps=20))
-    check_grads(f, (jnp.ones(5),), order=2, modes=("fwd",), eps=1e-5, atol=1e-4, rtol=1e-4)
-
-
-# A cheaper-to-compile scene for the checkpointing tests: the same two spheres, Hertz only.
+# A cheaper-to-compile scene for second order and checkpointing: the same two spheres,
+# Hertz with restitution damping, no friction or cohesion (smooth in e, rho and G).
 CFG_SIMPLE = dem.DEMConfig(CFG.dt, CFG.box, CFG.cutoff, CFG.skin,
-                           dem.Features(friction=True, damping=True))
+                           dem.Features(friction=False, damping=True))
 
 
-def _simple_loss(x, n_steps, checkpoint_every):
+def _simple_loss(x, n_steps, checkpoint_every=None):
     s, _ = dem.rollout(STATE, _params(x), CFG_SIMPLE, WALLS, n_steps, checkpoint_every)
     return jnp.sum(W_POS * s.particles.pos) * 1e3 + jnp.sum(W_VEL * s.particles.vel) * 10.0
+
+
+@pytest.mark.slow
+def test_first_and_second_order_check_grads():
+    # jax.test_util.check_grads: JVP and JVP-of-JVP against finite differences (reverse mode
+    # is checked against central differences above; rev-over-rev compiles for minutes here)
+    f = jax.jit(lambda x: _simple_loss(x, 20))
+    check_grads(f, (jnp.ones(5),), order=2, modes=("fwd",), eps=1e-5, atol=1e-4, rtol=1e-4)
 
 
 def _compiled_grad(n_steps, k):
@@ -104,6 +107,7 @@ def _temp_bytes(comp):
     return mem.temp_size_in_bytes
 
 
+@pytest.mark.slow
 def test_checkpointing_same_gradient_and_sublinear_memory():
     # XLA's compiled temp allocation of the gradient: a plain scan stores every step's
     # residuals (linear in steps); the nested checkpointed scan with k = sqrt(n) stores n/k

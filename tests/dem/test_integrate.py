@@ -47,11 +47,12 @@ def test_scene_has_contacts_and_rebuilds(reference_run):
     assert res.reallocations == 0
 
 
+@pytest.mark.slow
 def test_too_small_capacity_gives_same_trajectory(reference_run):
     ref, _ = reference_run
     state, params, cfg, walls = _scene(pair_capacity=3, cell_capacity=1)
     assert bool(state.pairs.overflow)
-    res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
+    res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK, growth=2.0)
     assert res.reallocations >= 1
     assert res.state.pairs.capacity >= int(res.state.pairs.needed)
     # Same trajectory up to round-off: the capacity changes the array sizes, hence XLA's
