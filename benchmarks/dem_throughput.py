@@ -91,25 +91,23 @@ def time_forward(parts, height, dtype, rolling, cohesion, steps):
                           rolling=rolling, cohesion=cohesion)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.init_state(p, params, cfg, walls)
-    warm = 50
-    s, _ = _rollout_jit(state, params, cfg, walls, n_steps=warm)  # compile
-    jax.block_until_ready(s)
-    s, _ = _rollout_jit(state, params, cfg, walls, n_steps=steps)  # compile the timed length
-    jax.block_until_ready(s)
+    run = _rollout_jit.lower(state, params, cfg, walls, n_steps=steps).compile()
     t0 = time.perf_counter()
-    s, out = _rollout_jit(s, params, cfg, walls, n_steps=steps)
+    c0 = time.process_time()
+    s, out = run(state, params, walls)
     jax.block_until_ready(s)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     assert not bool(s.pairs.overflow), "pair list overflowed during the timed run"
     assert int(s.bad_step) == -1, "non-finite state during the timed run"
     rate = p.n * steps / wall
     return dict(dtype=jnp.dtype(dtype).name, rolling=rolling, cohesion=cohesion, steps=steps,
-                seconds=wall, particle_steps_per_s=rate, pairs=int(s.pairs.capacity),
+                seconds=wall, cpu_seconds=cpu, particle_steps_per_s=rate, pairs=int(s.pairs.capacity),
                 rebuilds=int(s.pairs.n_builds - state.pairs.n_builds))
 
 
 def reverse_mode(n, steps, chunk, side):
-    parts, height = settle(n, 6000, side)
+    parts, height = settle(n, 4000, side)
     params = scene_params(jnp.float64)
     cfg = dem.make_config(DT, box_for(height, side), np.asarray(parts.radius), params,
                           rolling="cdt")

@@ -17,6 +17,10 @@ Typical use::
     result = dem.simulate(state, params, cfg, walls, n_steps=10_000, progress=True)
     # differentiable: dem.rollout(state, params, cfg, walls, n_steps, checkpoint_every=k)
 
+Layouts: particle arrays are [N, 3] (user-facing); per-pair and per-wall-slot contact histories
+are stored component-first, [3, P] and [3, N, S], because the pair kernel works on structure-of-
+arrays vectors (see :mod:`.contact`).
+
 Modules: :mod:`.materials` (parameters, Table 5 preset), :mod:`.contact` (pure pair laws),
 :mod:`.state`, :mod:`.neighbors` (cell list, half pair list, overflow), :mod:`.boundaries`
 (box, walls), :mod:`.integrate` (step, rollouts, driver, time step), :mod:`.validate`
