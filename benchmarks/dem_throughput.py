@@ -30,6 +30,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxregolith import dem  # noqa: E402
+import jaxregolith.dem.neighbors  # noqa: E402,F401
 from jaxregolith.dem.integrate import _rollout_jit  # noqa: E402
 
 D = 3e-3
@@ -91,13 +92,23 @@ def time_forward(parts, height, dtype, rolling, cohesion, steps):
                           rolling=rolling, cohesion=cohesion)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.init_state(p, params, cfg, walls)
-    run = _rollout_jit.lower(state, params, cfg, walls, n_steps=steps).compile()
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    s, out = run(state, params, walls)
-    jax.block_until_ready(s)
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+    for _attempt in range(4):
+        run = _rollout_jit.lower(state, params, cfg, walls, n_steps=steps).compile()
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        s, out = run(state, params, walls)
+        jax.block_until_ready(s)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        if not bool(s.pairs.overflow):
+            break
+        # as dem.simulate does: grow the list, redo the run (the timed run is the redone one)
+        pairs = dem.neighbors.allocate(
+            state.particles.pos, state.particles.mobile, cfg.box, cfg.list_cutoff,
+            old=state.pairs, capacity=int(int(s.pairs.needed) * 1.25),
+            cell_capacity=max(state.pairs.cell_capacity, int(int(s.pairs.cell_needed) * 1.25) + 1))
+        state = state.replace(pairs=pairs)
+        print(f"  (pair list grown to {pairs.capacity}, timing again)", flush=True)
     assert not bool(s.pairs.overflow), "pair list overflowed during the timed run"
     assert int(s.bad_step) == -1, "non-finite state during the timed run"
     rate = p.n * steps / wall
@@ -158,11 +169,20 @@ def main(argv=None):
     ap.add_argument("--reverse-side", type=float, default=0.035)
     ap.add_argument("--reverse-steps", type=int, default=1000)
     ap.add_argument("--skip-reverse", action="store_true")
+    ap.add_argument("--bed-cache", metavar="NPZ", help="reuse/save the settled bed here")
     ap.add_argument("--variants", default="scene,norolling,jkr")
     args = ap.parse_args(argv)
 
     print(f"jax {jax.__version__}, devices {jax.devices()}, cpu count {os.cpu_count()}")
-    parts, height = settle(args.n, args.settle_steps)
+    cache = args.bed_cache
+    if cache and os.path.exists(cache):
+        blob = np.load(cache)
+        parts, height = dem.make_particles(jnp.asarray(blob["pos"]), R), float(blob["height"])
+        print(f"settled bed read from {cache}")
+    else:
+        parts, height = settle(args.n, args.settle_steps)
+        if cache:
+            np.savez(cache, pos=np.asarray(parts.pos), height=height)
     variants = {"scene": ("cdt", "none"), "norolling": ("none", "none"), "jkr": ("cdt", "jkr")}
     rows = []
     print(f"{'dtype':<8} {'rolling':<8} {'cohesion':<9} {'particle-steps/s':>17} {'s':>8} {'pairs':>7}")
