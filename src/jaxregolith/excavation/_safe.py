@@ -36,3 +36,24 @@ def wedge_valid(rake, friction_angle, failure_angle, external_friction_angle):
         & (failure_angle < 0.5 * math.pi - ANGLE_MARGIN)
         & (eta < math.pi - ANGLE_MARGIN)
     )
+
+
+def safe_wedge_angles(soil, rake, failure_angle):
+    """The wedge formulas' angles with out-of-domain points replaced by harmless values.
+
+    Returns ``(valid, beta, rho, phi, delta)``: ``valid`` marks the points inside the domain
+    (:func:`wedge_valid`); the four angles equal the inputs there and a fixed in-domain set
+    (beta = 0.5, rho = 0.8, phi = delta = 0.4 rad) elsewhere, so every formula evaluated on them is
+    finite and its gradient at the valid points is not poisoned (mask the result with
+    :func:`mask_invalid`).
+    """
+    phi = soil.friction_angle
+    delta = soil.external_friction_angle
+    valid = wedge_valid(rake, phi, failure_angle, delta)
+    return (
+        valid,
+        safe_angle(valid, rake, 0.5),
+        safe_angle(valid, failure_angle, 0.8),
+        safe_angle(valid, phi, 0.4),
+        safe_angle(valid, delta, 0.4),
+    )

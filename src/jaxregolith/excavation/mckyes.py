@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxregolith.excavation._safe import mask_invalid, safe_angle, wedge_valid
+from jaxregolith.excavation._safe import mask_invalid, safe_wedge_angles
 from jaxregolith.excavation.swick_perumpral import Reaction
 
 __all__ = ["force"]
@@ -29,13 +29,7 @@ __all__ = ["force"]
 def force(soil, width, depth, rake, speed, gravity, failure_angle) -> Reaction:
     """McKyes' P with its components [N]; arguments as for Swick--Perumpral's ``reaction`` (``rake``: beta
     from any rake law, the default "entry" law giving beta = alpha)."""
-    phi = soil.friction_angle
-    delta = soil.external_friction_angle
-    valid = wedge_valid(rake, phi, failure_angle, delta)
-    beta = safe_angle(valid, rake, 0.5)
-    rho = safe_angle(valid, failure_angle, 0.8)
-    phi_s = safe_angle(valid, phi, 0.4)
-    delta_s = safe_angle(valid, delta, 0.4)
+    valid, beta, rho, phi_s, delta_s = safe_wedge_angles(soil, rake, failure_angle)
 
     cot_rp = 1.0 / jnp.tan(rho + phi_s)
     cot_b = 1.0 / jnp.tan(beta)

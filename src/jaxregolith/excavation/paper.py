@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from jaxregolith.excavation._safe import mask_invalid, safe_angle, wedge_valid
+from jaxregolith.excavation._safe import mask_invalid, safe_wedge_angles
 
 __all__ = ["PaperTorque", "torque"]
 
@@ -44,13 +44,7 @@ def torque(soil, width, radius, depth, rake, gravity, failure_angle) -> PaperTor
     the default "entry" law, is beta = alpha). Out-of-domain points give NaN with zero gradient
     (same domain as Eq 1). Shapes broadcast; returns :class:`PaperTorque` [N m].
     """
-    phi = soil.friction_angle
-    delta = soil.external_friction_angle
-    valid = wedge_valid(rake, phi, failure_angle, delta)
-    beta = safe_angle(valid, rake, 0.5)
-    rho = safe_angle(valid, failure_angle, 0.8)
-    phi_s = safe_angle(valid, phi, 0.4)
-    delta_s = safe_angle(valid, delta, 0.4)
+    valid, beta, rho, phi_s, delta_s = safe_wedge_angles(soil, rake, failure_angle)
 
     lever = 2.0 * width * depth * radius / jnp.sin(phi_s + delta_s + beta + rho)
     t1 = (

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxregolith.excavation._safe import mask_invalid, safe_angle, wedge_valid
+from jaxregolith.excavation._safe import mask_invalid, safe_wedge_angles
 from jaxregolith.excavation.swick_perumpral import Reaction
 
 __all__ = ["force", "n_factors"]
@@ -40,13 +40,7 @@ def force(soil, width, depth, rake, gravity, failure_angle) -> Reaction:
     """Reece's F with its components [N]; arguments as for Swick--Perumpral's ``reaction`` (``rake``: beta
     from any rake law, the default "entry" law giving beta = alpha) but
     without a speed (Reece has no inertia term: the ``inertia`` field is 0)."""
-    phi = soil.friction_angle
-    delta = soil.external_friction_angle
-    valid = wedge_valid(rake, phi, failure_angle, delta)
-    beta = safe_angle(valid, rake, 0.5)
-    rho = safe_angle(valid, failure_angle, 0.8)
-    phi_s = safe_angle(valid, phi, 0.4)
-    delta_s = safe_angle(valid, delta, 0.4)
+    valid, beta, rho, phi_s, delta_s = safe_wedge_angles(soil, rake, failure_angle)
     n_gamma, n_c, n_q, n_a = n_factors(beta, phi_s, rho, delta_s)
     weight = width * gravity * soil.density * depth**2 * n_gamma
     cohesion = width * soil.cohesion * depth * n_c

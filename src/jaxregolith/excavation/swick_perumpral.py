@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from jaxregolith.excavation._safe import mask_invalid, safe_angle, wedge_valid
+from jaxregolith.excavation._safe import mask_invalid, safe_wedge_angles
 
 __all__ = ["Reaction", "reaction"]
 
@@ -63,13 +63,7 @@ def reaction(soil, width, depth, rake, speed, gravity, failure_angle) -> Reactio
       (beta not in (0, 90) deg, rho not in (0.5, 89.5) deg, or eta >= 179.5 deg) every field is NaN
       and its gradient is zero, so in-domain points of a batch keep finite gradients.
     """
-    phi = soil.friction_angle
-    delta = soil.external_friction_angle
-    valid = wedge_valid(rake, phi, failure_angle, delta)
-    beta = safe_angle(valid, rake, 0.5)
-    rho = safe_angle(valid, failure_angle, 0.8)
-    phi_s = safe_angle(valid, phi, 0.4)
-    delta_s = safe_angle(valid, delta, 0.4)
+    valid, beta, rho, phi_s, delta_s = safe_wedge_angles(soil, rake, failure_angle)
 
     eta = beta + phi_s + rho + delta_s
     scale = width * depth / jnp.sin(eta)
