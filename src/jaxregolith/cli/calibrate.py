@@ -48,7 +48,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--predict-gravity",
         metavar="G",
-        help="predict the curve at this gravity: earth, moon or a value in m/s^2",
+        help="predict the curve at this gravity: earth, moon or a value in m/s^2 (default with "
+        "no FILE: moon)",
     )
     p.add_argument(
         "--predict-entry-angle",
@@ -91,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
         paths = sorted(folder.glob("*.csv"))
         if not paths:
             raise CLIError(f"no example curves found in {folder}")
+        if args.predict_gravity is None:
+            # The main job: what the fitted soil means for the same sweep on the Moon.
+            args.predict_gravity = "moon"
     curves = calibrate.load_curves(paths)
     config = ModelConfig(
         model=args.model, failure_angle=args.failure_angle, rake_law=args.rake_law
