@@ -7,8 +7,9 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
 (:func:`jaxregolith.dem.integrate.simulate`) reallocates and redoes the affected steps.
 
 * Cells: side >= cut-off + skin (at least 3 per periodic direction); particles are binned with
-  a sort, so the build costs O(N log N) for the sort and O(N) for the candidates (27 cells x
-  ``cell_capacity``).
+  a sort, so the build costs O(N log N) for the sort and O(N) for the candidates (a half
+  stencil of 14 cells x ``cell_capacity``); the candidates are compacted by binary searches on
+  running counts, not ``jnp.nonzero`` (whose scatter over all candidates dominated).
 * Pairs: i < j with |x_j - x_i| < cut-off + skin, excluding pairs of two frozen particles;
   sorted by (i, j); padding i = j = N.
 * Skin criterion: rebuild when any particle moved more than skin/2 since the last build
@@ -41,7 +42,12 @@ __all__ = [
     "allocate",
 ]
 
-_OFFSETS = np.array(list(itertools.product((-1, 0, 1), repeat=3)), np.int32)  # [27, 3]
+# Half stencil: the own cell and the 13 neighbour offsets lexicographically after (0, 0, 0).
+# Every unordered pair of particles in neighbouring cells is met exactly once (for periodic
+# sides of >= 3 cells an offset's negative is a different offset), so the candidate work is
+# 14/27 of a full stencil; pairs are then ordered as (min, max).
+_OFFSETS = np.array([o for o in itertools.product((-1, 0, 1), repeat=3) if o >= (0, 0, 0)],
+                    np.int32)  # [14, 3], row 0 = (0, 0, 0)
 
 
 def cell_grid(box: Box, list_cutoff: float) -> tuple[int, int, int]:
@@ -78,7 +84,11 @@ def cell_occupancy(pos, box: Box, list_cutoff: float):
 
 
 def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
-    """Candidate mask [N, 27 C] and candidate indices, plus the largest cell occupancy."""
+    """Candidate mask [N, 14 C], candidate indices and the largest cell occupancy.
+
+    Row i's candidates are the members of its cell with a larger index and all members of the
+    13 forward neighbour cells (half stencil); a pair (i, cand) may have cand < i.
+    """
     n = pos.shape[0]
     dims = cell_grid(box, list_cutoff)
     n_cells = math.prod(dims)
@@ -96,7 +106,7 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     )  # [n_cells, C]
 
     # neighbour cells of every particle's cell
-    nc = c[:, None, :] + jnp.asarray(_OFFSETS)[None, :, :]  # [N, 27, 3]
+    nc = c[:, None, :] + jnp.asarray(_OFFSETS)[None, :, :]  # [N, 14, 3]
     ok = jnp.ones(nc.shape[:2], bool)
     cols = []
     for k in range(3):
@@ -107,15 +117,18 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
             ok = ok & (ck >= 0) & (ck < dims[k])
             ck = jnp.clip(ck, 0, dims[k] - 1)
         cols.append(ck)
-    ncid = _cell_id(jnp.stack(cols, -1), dims)  # [N, 27]
-    cand = jnp.where(ok[..., None], members[ncid], jnp.int32(n)).reshape(n, -1)  # [N, 27 C]
+    ncid = _cell_id(jnp.stack(cols, -1), dims)  # [N, 14]
+    cand = jnp.where(ok[..., None], members[ncid], jnp.int32(n))  # [N, 14, C]
+    ii = jnp.arange(n, dtype=jnp.int32)[:, None]
+    own = jnp.arange(_OFFSETS.shape[0]) == 0
+    cand = jnp.where(own[None, :, None] & (cand <= ii[:, :, None]), jnp.int32(n), cand)
+    cand = cand.reshape(n, -1)  # [N, 14 C]
 
     valid = cand < n
     js = jnp.where(valid, cand, 0)
     dx = box.displacement(pos[:, None, :], pos[js])
     d2 = jnp.sum(dx * dx, axis=-1)
-    ii = jnp.arange(n, dtype=jnp.int32)[:, None]
-    mask = valid & (cand > ii) & (d2 < list_cutoff**2) & (mobile[:, None] | mobile[js])
+    mask = valid & (d2 < list_cutoff**2) & (mobile[:, None] | mobile[js])
     return mask, cand, jnp.max(count).astype(jnp.int32)
 
 
@@ -125,15 +138,40 @@ def count_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     return jnp.sum(mask, dtype=jnp.int32), occ
 
 
+def _compact(mask, capacity: int):
+    """Row-major positions of the first ``capacity`` True entries of ``mask`` [N, C].
+
+    Returns (row [capacity], flat index row * C + col [capacity], number of True entries).
+    Equivalent to ``jnp.nonzero(mask, size=capacity)`` but without its scatter over all N C
+    entries (~5x faster at N C = 2.4e6): slot k finds its row by a binary search on the row
+    counts and its column by a binary search on that row's running count.
+    """
+    n, c = mask.shape
+    within = jnp.cumsum(mask, axis=1, dtype=jnp.int32)  # inclusive running count per row
+    cum = jnp.cumsum(within[:, -1], dtype=jnp.int32)  # inclusive row ends
+    k = jnp.arange(capacity, dtype=jnp.int32)
+    r = jnp.minimum(jnp.searchsorted(cum, k, side="right").astype(jnp.int32), n - 1)
+    rank = k - (cum[r] - within[r, -1]) + 1  # 1-based rank of slot k within row r
+    flat = within.reshape(-1)
+    lo = jnp.zeros_like(k)
+    hi = jnp.full_like(k, c - 1)
+    for _ in range(max(1, int(math.ceil(math.log2(max(c, 2)))))):
+        mid = (lo + hi) // 2
+        ge = flat[r * c + mid] >= rank
+        hi = jnp.where(ge, mid, hi)
+        lo = jnp.where(ge, lo, mid + 1)
+    return r, r * c + lo, cum[-1]
+
+
 def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int):
     """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy."""
     n = pos.shape[0]
     mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
-    needed = jnp.sum(mask, dtype=jnp.int32)
-    rows, cols = jnp.nonzero(mask, size=capacity, fill_value=0)
+    rows, flat_idx, needed = _compact(mask, capacity)
     keep = jnp.arange(capacity, dtype=jnp.int32) < needed
-    i = jnp.where(keep, rows.astype(jnp.int32), jnp.int32(n))
-    j = jnp.where(keep, cand[rows, cols], jnp.int32(n))
+    other = cand.reshape(-1)[flat_idx]
+    i = jnp.where(keep, jnp.minimum(rows, other), jnp.int32(n))
+    j = jnp.where(keep, jnp.maximum(rows, other), jnp.int32(n))
     perm = jnp.lexsort((j, i))
     return i[perm], j[perm], needed, occ
 
