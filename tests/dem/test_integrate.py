@@ -21,8 +21,10 @@ def _scene(dtype=jnp.float64, rolling="cdt", skin=None, mobile=None, **kw):
     vel = jnp.asarray(rng.normal(0, 0.05, pos.shape) + [0.0, 0.0, -0.3], dtype)
     omega = jnp.asarray(rng.normal(0, 5.0, pos.shape), dtype)
     parts = dem.make_particles(pos, RADIUS, vel=vel, omega=omega, mobile=mobile)
+    # skin pinned at 10% of d (the old default): at the lattice's 2e-4 m gaps the list then
+    # starts non-empty, which the overflow tests need
     cfg = dem.make_config(1.5e-5, BOX, np.asarray(parts.radius, np.float64), params,
-                          rolling=rolling, skin=skin)
+                          rolling=rolling, skin=0.2 * RADIUS if skin is None else skin)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.init_state(parts, params, cfg, walls, **kw)
     return state, params, cfg, walls

@@ -129,7 +129,11 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     """Build a :class:`DEMConfig` from concrete radii and parameters.
 
     The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
-    is 10% of the largest diameter. ``dt`` is checked against the Rayleigh bound
+    is 5% of the largest diameter (chosen by measurement on the benchmark's settled bed of 10k
+    spheres, float32, 1000 steps: skin 3% / 5% / 10% of d gave 4.6 / 4.6 / 6.7 CPU s with
+    11 / 6 / 3 rebuilds; the list shrinks 34k -> 27k pairs and fewer candidates per cell are
+    tested, which outweighs the extra rebuilds; fast flows rebuild more often, pass ``skin``
+    then). ``dt`` is checked against the Rayleigh bound
     (:func:`check_timestep`) unless ``check_dt`` is False.
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
@@ -149,7 +153,7 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
         r_star = 0.5 * r_max
         a0 = float(jkr_scale(r_star, float(e_star), gamma))
         cutoff += 1.01 * abs(JKR_D_CRIT) * a0**2 / r_star
-    skin = 0.2 * r_max if skin is None else float(skin)
+    skin = 0.1 * r_max if skin is None else float(skin)
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features)
     if check_dt:
         check_timestep(dt, params, radius)
