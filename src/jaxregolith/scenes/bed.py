@@ -167,3 +167,207 @@ def lattice_positions(key, n: int, spec: BedSpec, z0: float = 0.0, gap: float = 
     jitter = jitter.at[:, 2].set(0.0)
     pos = jnp.stack([(ix + 0.5) * sx, (iy + 0.5) * sy, z0 + spec.radius_max + iz * s], 1)
     return pos + jitter, z0 + layers * s
+
+
+# ---------------------------------------------------------------------------------------------
+# Pouring, settling, compaction (uses the DEM engine)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Bed:
+    """A settled bed (NumPy arrays, SI units).
+
+    Attributes:
+      pos: [N, 3] centres [m] (wrapped into the periodic box). radius: [N] [m].
+      particle_density: particle (solid) density the bed is used with [kg/m^3].
+      solid_fraction: solid volume / (box area x mean surface height) [-].
+      solid_fraction_core: solid fraction of the slab from 3 largest radii above the floor to
+        3 largest radii below the mean surface [-] (no floor or surface-layer effect).
+      bulk_density: particle_density x solid_fraction [kg/m^3].
+      surface_z: mean surface height [m]. length, width: box sides [m].
+      settle_time: simulated time of the pour [s]. steps: steps of the pour.
+      method: how the bulk density was reached. gravity: gravity it was settled under [m/s^2].
+    """
+
+    pos: np.ndarray
+    radius: np.ndarray
+    particle_density: float
+    solid_fraction: float
+    solid_fraction_core: float
+    bulk_density: float
+    surface_z: float
+    length: float
+    width: float
+    settle_time: float
+    steps: int
+    method: str
+    gravity: float
+
+    @property
+    def n(self) -> int:
+        return int(self.pos.shape[0])
+
+    def summary(self) -> dict:
+        return {"particles": self.n, "particle_density_kg_m3": self.particle_density,
+                "solid_fraction": self.solid_fraction,
+                "solid_fraction_core": self.solid_fraction_core,
+                "bulk_density_kg_m3": self.bulk_density, "surface_z_m": self.surface_z,
+                "bed_length_m": self.length, "bed_width_m": self.width,
+                "settle_time_s": self.settle_time, "settle_steps": self.steps,
+                "method": self.method, "settle_gravity_m_s2": self.gravity}
+
+    def save(self, path) -> None:
+        np.savez(path, pos=self.pos, radius=self.radius,
+                 meta=np.array(repr(sorted({k: v for k, v in self.__dict__.items()
+                                            if k not in ("pos", "radius")}.items()))))
+
+    @staticmethod
+    def load(path) -> "Bed":
+        import ast
+
+        with np.load(path) as z:
+            meta = dict(ast.literal_eval(str(z["meta"])))
+            return Bed(pos=z["pos"], radius=z["radius"], **meta)
+
+
+def measure_packing(pos, radius, length, width, cell):
+    """(solid fraction, core solid fraction, mean surface height) of a bed on a floor at z = 0."""
+    from jaxregolith.scenes.measure import solid_fraction, surface_height_grid
+
+    pos = jnp.asarray(pos)
+    radius = jnp.asarray(radius)
+    h, _, _ = surface_height_grid(pos, radius, (0.0, 0.0), (length, width), cell, 0.0)
+    surface = float(jnp.mean(h))
+    vol = float(jnp.sum(4.0 / 3.0 * jnp.pi * radius**3))
+    phi = vol / (length * width * surface)
+    rmax = float(jnp.max(radius))
+    lo, hi = 3 * rmax, surface - 3 * rmax
+    core = float(solid_fraction(pos, radius, (0.0, 0.0), (length, width), lo, hi)) if hi > lo else phi
+    return phi, core, surface
+
+
+def pour(spec: BedSpec, params, *, rolling: str = "cdt", cohesion: str = "jkr",
+         dt_fraction: float = 0.2, max_time: float = 2.0, settle_speed: float = 2e-3,
+         segment_time: float = 0.02, dtype=None, progress: bool = False) -> Bed:
+    """Pour the spec's particles from a loose lattice onto a floor at z = 0 and let them settle.
+
+    ``params``: :class:`jaxregolith.dem.DEMParams` (its density is the pour's particle density;
+    with ``method="paper"`` the returned bed's ``particle_density`` is then set to
+    ``bulk_density / solid_fraction``, the bed's geometry unchanged). Settled: the largest
+    particle speed is below ``settle_speed`` [m/s] (checked every ``segment_time`` s of
+    simulated time), or ``max_time`` is reached (a ``RuntimeError`` then says how fast the
+    fastest particle still moves).
+
+    With ``method="compaction"`` the settled bed is pressed by a lid moving down at 0.05 m/s
+    until its mean height gives the target solid fraction, the lid is lifted away and the bed
+    relaxes (``ValueError`` if the pour is already denser than the target).
+    """
+    from jaxregolith import dem
+    from jaxregolith.dem import integrate
+
+    spec.validate()
+    dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
+    key_r, key_x = jax.random.split(jax.random.PRNGKey(spec.seed))
+    if spec.method == "compaction":
+        # pour enough for the target packing at the target height
+        n = particle_count(spec, spec.target_solid_fraction)
+    else:
+        n = particle_count(spec)
+    r = sample_radii(key_r, n, spec, dtype)
+    x, top = lattice_positions(key_x, n, spec, dtype=dtype)
+    box = dem.Box((0.0, 0.0, 0.0), (spec.length, spec.width, top + 4 * spec.radius_max),
+                  (True, True, False))
+    dt = integrate.suggest_timestep(params, r, dt_fraction)
+    cfg = dem.make_config(dt, box, r, params, rolling=rolling, cohesion=cohesion)
+    walls = (dem.floor(0.0, dtype=dtype),)
+    state = dem.init_state(dem.make_particles(x, r), params, cfg, walls)
+    seg = max(int(round(segment_time / dt)), 1)
+    steps = 0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=int(max_time / dt), unit="step", desc="pour")
+    try:
+        while True:
+            state = dem.simulate(state, params, cfg, walls, n_steps=seg, chunk=seg).state
+            steps += seg
+            if bar is not None:
+                bar.update(seg)
+            vmax = float(jnp.max(jnp.linalg.norm(state.particles.vel, axis=1)))
+            if vmax < settle_speed:
+                break
+            if steps * dt >= max_time:
+                raise RuntimeError(
+                    f"the bed did not settle within max_time = {max_time:g} s: the fastest "
+                    f"particle still moves at {vmax:.3g} m/s (> settle_speed = {settle_speed:g} m/s)")
+        if spec.method == "compaction":
+            state, steps = _compact(spec, state, params, cfg, walls, steps, seg, settle_speed,
+                                    max_time)
+    finally:
+        if bar is not None:
+            bar.close()
+    pos = np.asarray(state.particles.pos)
+    rad = np.asarray(state.particles.radius)
+    phi, core, surface = measure_packing(pos, rad, spec.length, spec.width, 2 * spec.radius_max)
+    if spec.method == "paper":
+        rho_p = spec.bulk_density / phi
+    else:
+        rho_p = float(spec.particle_density)
+    g = float(-np.asarray(params.gravity)[2])
+    return Bed(pos, rad, rho_p, phi, core, rho_p * phi, surface, spec.length, spec.width,
+               steps * dt, steps, spec.method, g)
+
+
+def _compact(spec, state, params, cfg, walls, steps, seg, settle_speed, max_time):
+    """Press a lid down until the target solid fraction, then remove it and relax."""
+    from jaxregolith import dem
+
+    dt = cfg.dt
+    pos = np.asarray(state.particles.pos)
+    rad = np.asarray(state.particles.radius)
+    phi, _, surface = measure_packing(pos, rad, spec.length, spec.width, 2 * spec.radius_max)
+    target = spec.target_solid_fraction
+    if phi > target:
+        raise ValueError(
+            f"the poured bed's solid fraction {phi:.4f} already exceeds the target "
+            f"bulk_density / particle_density = {target:.4f}: compaction cannot loosen a bed; "
+            "use method='paper' or a smaller particle_density")
+    vol = float(np.sum(4.0 / 3.0 * np.pi * rad**3))
+    h_target = vol / (spec.length * spec.width * target)
+    top = float(np.max(pos[:, 2] + rad))
+    speed = 0.05
+    dtype = state.particles.pos.dtype
+    lid0 = top + 0.5 * spec.radius_max
+    # lid position z(t) = lid0 - speed t: travel down to about the target mean height
+    travel = max(lid0 - h_target, 0.0)
+    lid = dem.Plane(point=jnp.asarray([0.0, 0.0, lid0], dtype),
+                    normal=jnp.asarray([0.0, 0.0, -1.0], dtype),
+                    velocity=jnp.asarray([0.0, 0.0, -speed], dtype),
+                    torque_center=jnp.zeros(3, dtype), material="floor")
+    t0 = float(state.step) * dt
+    lid = dem.Plane(point=lid.point - lid.velocity * t0, normal=lid.normal, velocity=lid.velocity,
+                    torque_center=lid.torque_center, material="floor")
+    walls2 = tuple(walls) + (lid,)
+    state2 = dem.init_state(state.particles, params, cfg, walls2)
+    n_press = int(np.ceil(travel / speed / dt))
+    state2 = dem.simulate(state2, params, cfg, walls2, n_steps=n_press, chunk=seg).state
+    steps += n_press
+    # hold the lid still while the bed relaxes under it
+    held = dem.Plane(point=jnp.asarray([0.0, 0.0, lid0 - speed * n_press * dt], dtype),
+                     normal=lid.normal, velocity=jnp.zeros(3, dtype),
+                     torque_center=lid.torque_center, material="floor")
+    walls3 = tuple(walls) + (held,)
+    st = dem.init_state(state2.particles, params, cfg, walls3)
+    st = dem.simulate(st, params, cfg, walls3, n_steps=seg * 5, chunk=seg).state
+    steps += 5 * seg
+    # lift the lid away and relax
+    st = dem.init_state(st.particles, params, cfg, walls)
+    while True:
+        st = dem.simulate(st, params, cfg, walls, n_steps=seg, chunk=seg).state
+        steps += seg
+        vmax = float(jnp.max(jnp.linalg.norm(st.particles.vel, axis=1)))
+        if vmax < settle_speed or steps * dt >= max_time:
+            break
+    return st, steps
