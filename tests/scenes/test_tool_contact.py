@@ -76,3 +76,18 @@ def test_gradient_finite_on_the_plate(body):
     q = jnp.array([[0.0, 0.0, -L], [0.0, 0.0, -(L - 3 * R)]])
     g = np.asarray(jax.grad(f)(q))
     assert np.all(np.isfinite(g)) and np.any(g != 0)
+
+
+def test_shared_edge_counted_once(body):
+    """A sphere just beyond the edge where the cutting plate meets a side plate touches the
+    edge once, not once per plate."""
+    tool = body.shovel
+    t = jnp.asarray(0.5 + 0.2 / float(tool.angular_speed))
+    theta = body.theta(t)
+    ph = -0.3 * float(tool.arc_angle)
+    off = (R - 1e-5) / math.sqrt(2.0)
+    q = jnp.array([[(L + off) * math.sin(ph), 0.02 + off, -(L + off) * math.cos(ph)]])
+    c = body.contacts(sh.from_local(tool, theta, q), jnp.full((1,), R), t)
+    touching = np.asarray((c.overlap > 0) & c.valid)[0]
+    assert touching.sum() == 1 and touching[0]
+    assert float(c.overlap[0, 0]) == pytest.approx(1e-5, abs=1e-12)

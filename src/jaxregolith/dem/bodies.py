@@ -9,9 +9,11 @@ plate and the plate's rigid-body velocity there. The engine applies its pair law
 particle--tool material ``params.walls[material]`` (Table 5's particle--scoop coefficients) and
 returns the force and the torque about ``torque_center`` (the pivot) that the body receives.
 
-Prescribed motion: ``theta(t) = -alpha + omega (t - t_start)`` about the pivot axis (parallel to
-y); the body's angular velocity is ``(0, -omega, 0)``. Before ``t_start`` the scoop is above the
-surface (the tip touches the surface at ``t = t_start``).
+Prescribed motion: ``theta(t) = max(theta_park, -alpha + omega (t - t_start))`` about the pivot
+axis (parallel to y); the body's angular velocity is ``(0, -omega, 0)`` while it turns and zero
+while it is parked at ``theta_park`` (<= -alpha, chosen by the scene so that the parked scoop
+touches no particle: the rough surface stands above its mean height, where the tip enters at
+``t = t_start``).
 
 Periodic boxes: the scoop itself is not periodic. Particle positions are taken to the minimum
 image about the pivot along the periodic directions (``period`` > 0), so the box must be longer
@@ -38,14 +40,16 @@ class ShovelBody:
 
     Attributes:
       shovel: :class:`jaxregolith.scenes.shovel.Shovel` (geometry, pivot, alpha, omega).
-      t_start: simulation time [s] at which the tip enters the surface.
+      t_start: simulation time [s] at which the tip enters the surface (theta = -alpha).
       period: [3] box periods [m] along periodic directions, 0 along the others.
+      theta_park: rotation [rad] the scoop waits at before it starts turning (default: none).
       material: static key into ``params.walls`` (default ``"tool"``).
     """
 
     shovel: _sh.Shovel
     t_start: jax.Array
     period: jax.Array
+    theta_park: jax.Array = -jnp.inf
     material: str = field(default="tool", metadata=dict(static=True))
 
     n_slots = _sh.N_PLATES
@@ -56,7 +60,11 @@ class ShovelBody:
 
     def theta(self, t):
         """Rotation angle [rad] at simulation time ``t``."""
-        return _sh.rotation_at(self.shovel, t - self.t_start)
+        return jnp.maximum(_sh.rotation_at(self.shovel, t - self.t_start), self.theta_park)
+
+    def turning(self, t):
+        """True while the scoop turns (after it leaves its parking angle)."""
+        return _sh.rotation_at(self.shovel, t - self.t_start) > self.theta_park
 
     def unwrap(self, pos):
         """Minimum image of ``pos`` about the pivot along the periodic directions."""
@@ -78,8 +86,9 @@ class ShovelBody:
         dist = jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
         n_geo = -(_sh.from_local(sh, theta, _sh.plate_normals_local(sh, q)) - sh.pivot)
         normal = jnp.where(ok[..., None], d / jnp.where(ok, dist, 1.0)[..., None], n_geo)
-        vel = _sh.point_velocity(sh, theta, cp)
-        omega = jnp.zeros_like(pos).at[:, 1].set(-sh.angular_speed)
+        on = self.turning(t)
+        vel = jnp.where(on, _sh.point_velocity(sh, theta, cp), 0.0)
+        omega = jnp.zeros_like(pos).at[:, 1].set(jnp.where(on, -sh.angular_speed, 0.0))
         # the contact point is reported in the particle's own periodic image
         point = cp + (pos - x)[:, None, :]
         return WallContact(
@@ -88,5 +97,21 @@ class ShovelBody:
             point=point,
             velocity=vel,
             angular_velocity=jnp.broadcast_to(omega[:, None, :], normal.shape),
-            valid=jnp.ones(normal.shape[:2], bool),
+            valid=_first_of_shared(cp, 1e-9 * sh.radius),
         )
+
+
+def _first_of_shared(cp, tol):
+    """[N, P] bool: False for a slot whose closest point coincides with an earlier slot's.
+
+    Where two plates meet (the cutting plate and a side plate along their common edge, the
+    pushing plate and a side plate, the corners) a sphere beyond the edge has the same closest
+    point on both; counting both would double the contact force. The first plate in
+    :data:`jaxregolith.scenes.shovel.PLATE_NAMES` order keeps the contact.
+    """
+    p = cp.shape[1]
+    cols = [jnp.ones(cp.shape[:1], bool)]
+    for k in range(1, p):
+        d2 = jnp.sum((cp[:, :k, :] - cp[:, k:k + 1, :]) ** 2, axis=-1)  # [N, k]
+        cols.append(~jnp.any(d2 <= tol * tol, axis=1))
+    return jnp.stack(cols, axis=1)

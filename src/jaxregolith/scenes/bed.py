@@ -247,8 +247,8 @@ def measure_packing(pos, radius, length, width, cell):
     return phi, core, surface
 
 
-def pour(spec: BedSpec, params, *, rolling: str = "cdt", cohesion: str = "jkr",
-         dt_fraction: float = 0.2, max_time: float = 2.0, settle_speed: float = 2e-3,
+def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
+         dt_fraction: float = 0.2, max_time: float = 1.5, settle_speed: float = 5e-3,
          segment_time: float = 0.02, dtype=None, progress: bool = False) -> Bed:
     """Pour the spec's particles from a loose lattice onto a floor at z = 0 and let them settle.
 
@@ -295,13 +295,14 @@ def pour(spec: BedSpec, params, *, rolling: str = "cdt", cohesion: str = "jkr",
             steps += seg
             if bar is not None:
                 bar.update(seg)
-            vmax = float(jnp.max(jnp.linalg.norm(state.particles.vel, axis=1)))
+            vmax = float(jnp.percentile(jnp.linalg.norm(state.particles.vel, axis=1), 99.0))
             if vmax < settle_speed:
                 break
             if steps * dt >= max_time:
                 raise RuntimeError(
-                    f"the bed did not settle within max_time = {max_time:g} s: the fastest "
-                    f"particle still moves at {vmax:.3g} m/s (> settle_speed = {settle_speed:g} m/s)")
+                    f"the bed did not settle within max_time = {max_time:g} s: 1 % of the "
+                    f"particles still move faster than {vmax:.3g} m/s (settle_speed = "
+                    f"{settle_speed:g} m/s)")
         if spec.method == "compaction":
             state, steps = _compact(spec, state, params, cfg, walls, steps, seg, settle_speed,
                                     max_time)
@@ -367,7 +368,7 @@ def _compact(spec, state, params, cfg, walls, steps, seg, settle_speed, max_time
     while True:
         st = dem.simulate(st, params, cfg, walls, n_steps=seg, chunk=seg).state
         steps += seg
-        vmax = float(jnp.max(jnp.linalg.norm(st.particles.vel, axis=1)))
+        vmax = float(jnp.percentile(jnp.linalg.norm(st.particles.vel, axis=1), 99.0))
         if vmax < settle_speed or steps * dt >= max_time:
             break
     return st, steps

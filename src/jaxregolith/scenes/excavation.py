@@ -108,7 +108,11 @@ class ExcavationScene:
       cull_margin: culling margin [m] (None: every particle mobile, none dropped).
       sample_deg: rotation interval [deg] over which torque and force are averaged.
       relax_time: time [s] the bed relaxes under the scene's gravity and density before entry.
-      rolling, cohesion: contact laws (engine ``Features``).
+      rolling, cohesion: contact laws (engine ``Features``). Rolling friction is the EPSD
+        spring-dashpot (``rolling_damping`` = its viscous ratio, not given by the paper): with
+        the constant-torque model (EDEM's standard, ``"cdt"``) a poured bed kept creeping
+        (mean speed 3 mm/s after 0.6 s, the packing still rising), with EPSD it came to rest
+        (0.6 mm/s after 0.4 s) -- the behaviour ``shared/notes/dem-contact-laws.md`` warns of.
       settle_gravity: gravity [m/s^2] the bed is poured under (one bed for Earth and Moon).
       push_height: radial height of the scoop's pushing and side plates [m].
     """
@@ -126,7 +130,8 @@ class ExcavationScene:
     cull_margin: float | None = None
     sample_deg: float = 1.0
     relax_time: float = 0.05
-    rolling: str = "cdt"
+    rolling: str = "epsd"
+    rolling_damping: float = 0.3
     cohesion: str = "jkr"
     settle_gravity: float = 9.8
     push_height: float = 0.05
@@ -139,7 +144,7 @@ class ExcavationScene:
         """Short hash of what the bed depends on (names cached beds)."""
         b = replace(self.bed, bulk_density=0.0) if self.bed.method == "paper" else self.bed
         txt = repr((b, self.shear_modulus, self.surface_energy, self.settle_gravity,
-                    self.rolling, self.cohesion, self.dt_fraction))
+                    self.rolling, self.rolling_damping, self.cohesion, self.dt_fraction))
         return hashlib.sha1(txt.encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:
@@ -242,10 +247,12 @@ def scene_params(scene: ExcavationScene, particle_density: float, gravity: float
     g = scene.gravity if gravity is None else gravity
     tool = p.walls["tool"]
     tool = replace(tool, elastic=replace(tool.elastic, shear_modulus=scene.tool_shear_modulus),
-                   interaction=replace(tool.interaction, surface_energy=scene.surface_energy))
+                   interaction=replace(tool.interaction, surface_energy=scene.surface_energy,
+                                       rolling_damping=scene.rolling_damping))
     p = replace(p, particle=replace(p.particle, shear_modulus=scene.shear_modulus),
                 density=float(particle_density),
-                pp=replace(p.pp, surface_energy=scene.surface_energy),
+                pp=replace(p.pp, surface_energy=scene.surface_energy,
+                           rolling_damping=scene.rolling_damping),
                 walls={"floor": tool, "tool": tool}, gravity=(0.0, 0.0, -float(g)))
     return p.astype(dtype).validate()
 
@@ -337,6 +344,25 @@ def select_particles(scene: ExcavationScene, bed: _bed.Bed, shovel: _sh.Shovel, 
     shell = 4.0 * float(np.max(bed.radius)) + skin
     kept = dist <= scene.cull_margin + shell
     return mobile, kept
+
+
+def _parking_angle(shovel, bed, radius, kept, dtype, step_deg: float = 0.25):
+    """Largest rotation <= -alpha at which the scoop is clear (gap >= 10 % of the smallest
+    radius) of every particle: the rough surface stands above its mean, where the tip enters."""
+    from jaxregolith.dem.bodies import ShovelBody
+
+    x = jnp.asarray(bed.pos[kept], dtype)
+    r = radius[kept]
+    gap = 0.1 * float(np.min(bed.radius))
+    theta = -float(shovel.entry_angle)
+    for _ in range(400):
+        body = ShovelBody(shovel, jnp.asarray(0.0, dtype), jnp.asarray([bed.length, bed.width, 0.0], dtype),
+                          theta_park=jnp.asarray(theta, dtype))
+        c = body.contacts(x, r, jnp.asarray(-1e6, dtype))  # parked: theta = theta_park
+        if float(jnp.max(c.overlap)) < -gap:
+            return theta
+        theta -= math.radians(step_deg)
+    raise RuntimeError("no parking angle clear of the bed was found within 100 deg")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,14 +465,21 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     cfg = dem.make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.cohesion)
     mobile, kept = select_particles(scene, bed, shovel, cfg.skin)
     idx = np.nonzero(kept)[0]
-    body = ShovelBody(shovel, jnp.asarray(scene.relax_time, dtype),
-                      jnp.asarray([bed.length, bed.width, 0.0], dtype))
+    theta_park = _parking_angle(shovel, bed, radius, kept, dtype)
+    n_relax = int(math.ceil(scene.relax_time / dt))
+    # the scoop waits at theta_park during the relaxation, then turns; theta = -alpha (entry,
+    # the first sample's start) after n_relax + n_approach steps
+    n_approach = int(math.ceil((-scene.entry_angle - theta_park) / scene.angular_speed / dt))
+    t_start = (n_relax + n_approach) * dt
+    body = ShovelBody(shovel, jnp.asarray(t_start, dtype),
+                      jnp.asarray([bed.length, bed.width, 0.0], dtype),
+                      theta_park=jnp.asarray(theta_park, dtype))
     walls = (dem.floor(0.0, dtype=dtype), body)
 
-    n_relax = int(math.ceil(scene.relax_time / dt))
     sweep_t = 2.0 * scene.entry_angle / scene.angular_speed
-    seg = max(int(round(math.radians(scene.sample_deg) / scene.angular_speed / dt)), 1)
-    n_samples = int(math.ceil(sweep_t / (seg * dt) - 1e-9))
+    # whole sample intervals that end at (or within one step before) theta = +alpha
+    n_samples = max(int(round(math.degrees(2.0 * scene.entry_angle) / scene.sample_deg)), 1)
+    seg = max(int(math.floor(sweep_t / n_samples / dt)), 1)
 
     ckpt_state = ckpt_rec = None
     if checkpoint_dir is not None:
@@ -475,9 +508,9 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
                                    mobile=jnp.asarray(mobile[idx]))
         state = dem.init_state(parts, params, cfg, walls)
         t0 = time.perf_counter()
-        if n_relax:
-            state = dem.simulate(state, params, cfg, walls, n_steps=n_relax,
-                                 chunk=n_relax).state
+        if n_relax + n_approach:
+            state = dem.simulate(state, params, cfg, walls, n_steps=n_relax + n_approach,
+                                 chunk=n_relax + n_approach).state
         wall_used += time.perf_counter() - t0
         if snapshot_fn is not None:
             snapshot_fn("entry", whole(state), -scene.entry_angle)
@@ -556,7 +589,8 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     depth = np.maximum(0.205 * (np.cos(theta_mid) - math.cos(scene.entry_angle)), 0.0)
     escaped = int(np.sum(final[idx][:, 2] < -1e-3))
     info = {"dt_s": dt, "samples": len(torque), "samples_planned": n_samples,
-            "steps_per_sample": seg, "relax_steps": n_relax, "complete": len(torque) == n_samples,
+            "steps_per_sample": seg, "relax_steps": n_relax, "approach_steps": n_approach,
+            "theta_park_deg": math.degrees(theta_park), "complete": len(torque) == n_samples,
             "particle_density_kg_m3": rho_p, "solid_fraction": bed.solid_fraction,
             "bulk_density_kg_m3": bed.bulk_density, "surface_z_m": bed.surface_z,
             "pivot_m": [float(v) for v in np.asarray(shovel.pivot)],
@@ -566,5 +600,5 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
         rotation_deg=np.degrees(theta_mid), depth_m=depth, torque_Nm=tq,
         force_N=np.asarray(force, np.float64).reshape(-1, 3), work_J=work,
         sampled_mass_kg=float(m_in), profile=profile, particles=bed.n, mobile=int(mobile.sum()),
-        kept=int(kept.sum()), steps=n_relax + len(torque) * seg, wall_s=wall_used,
+        kept=int(kept.sum()), steps=n_relax + n_approach + len(torque) * seg, wall_s=wall_used,
         final_pos=final, radius=np.asarray(bed.radius), info=info)
