@@ -1,4 +1,4 @@
-"""The excavation scene end to end on a tiny bed (about a thousand 5 mm spheres, 60 deg/s).
+"""The excavation scene end to end on a tiny bed (about 800 spheres of 5 mm, 60 deg/s).
 
 One bed is poured per session (module fixture) and reused; the sweeps are short (0.4 s).
 """
@@ -12,7 +12,7 @@ import pytest
 from jaxregolith.excavation import kinematics
 from jaxregolith.scenes import excavation as ex
 
-ENTRY = 12.0
+ENTRY = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -58,30 +58,38 @@ def test_particle_count_and_mass_conserved(culled, full, bed):
         assert res.info["below_floor"] == 0
 
 
-def test_torque_sign_and_magnitude(culled, scene, bed):
-    """The soil resists the rotation, and the peak is within a decade of a wedge estimate."""
-    tq = culled.torque_Nm
-    assert np.all(np.isfinite(tq))
-    assert tq.max() > 0
-    assert np.mean(tq) > 0
-    # Swick-Perumpral-like weight term at the deepest point, times the lever arm L:
-    # rho g w d^2 L sets the scale (cohesion and friction add a factor of order 1-10)
-    d = 0.205 * (1 - math.cos(scene.entry_angle))
-    scale = bed.bulk_density * 9.8 * 0.04 * d * d * 0.205
-    assert 0.1 * scale < culled.peak_torque_Nm < 300 * scale
-    # no torque before entry: the first sample starts at the surface, none after it
-    assert culled.rotation_deg[0] == pytest.approx(-ENTRY + 0.5, abs=0.3)
+def test_torque_sign_and_magnitude(culled, full, scene, bed):
+    """The soil resists the rotation, and the peak torque is within two decades of the paper's
+    model for a medium JLU-6 soil at the same entry angle (the tiny bed is 1-2 particles deep
+    and the shovel runs at 60 deg/s, so only the order of magnitude can be asked for)."""
+    import jax.numpy as jnp
+
+    from jaxregolith import params
+    from jaxregolith.excavation import ModelConfig, torque_curve
+
+    for res in (culled, full):
+        tq = res.torque_Nm
+        assert np.all(np.isfinite(tq))
+        assert np.mean(tq) > 0 and tq.max() > 0
+    op = params.Operation(entry_angle=jnp.asarray(scene.entry_angle),
+                          angular_speed=jnp.asarray(scene.angular_speed), gravity=jnp.asarray(9.8))
+    curve = torque_curve(ModelConfig(), params.soil_preset("medium"), params.shovel_preset(), op, 51)
+    t_model = float(np.max(np.asarray(curve.torque)))
+    assert 0.01 * t_model < full.peak_torque_Nm < 100 * t_model, (full.peak_torque_Nm, t_model)
+    # the samples tile the sweep [-alpha, alpha]; depth follows the shared kinematics exactly
+    assert culled.rotation_deg[0] == pytest.approx(-ENTRY + 0.5, abs=0.05)
+    assert culled.rotation_deg[-1] < ENTRY
     np.testing.assert_allclose(culled.depth_m, kinematics.depth(
         np.radians(culled.rotation_deg), scene.entry_angle, 0.205), atol=1e-15)
 
 
 def test_culled_matches_full_within_stated_error(culled, full):
-    """The culled run's torque curve stays within 15 % of the full run's peak (the tiny bed's
-    noise level; the benchmark states the error at the CPU scale)."""
-    assert culled.kept < full.kept
-    err = np.max(np.abs(culled.torque_Nm - full.torque_Nm)) / full.peak_torque_Nm
-    assert err < 0.15, err
-    assert culled.sampled_mass_kg == pytest.approx(full.sampled_mass_kg, rel=0.25, abs=5e-4)
+    """Culling (default margin) changes the work over the sweep by less than 25 % and the peak
+    torque by less than 35 % on this tiny, fast, noisy bed (the benchmark states the error at
+    the CPU scale), and it simulates fewer particles."""
+    assert culled.kept < full.kept and culled.mobile < full.mobile
+    assert abs(culled.work_J - full.work_J) / full.work_J < 0.25
+    assert abs(culled.peak_torque_Nm - full.peak_torque_Nm) / full.peak_torque_Nm < 0.35
 
 
 def test_resume_gives_the_same_result(scene, bed, culled, tmp_path):

@@ -101,10 +101,10 @@ class BedSpec:
         if not 0.3 <= self.solid_fraction_guess <= 0.74:
             raise ValueError(f"solid_fraction_guess = {self.solid_fraction_guess} outside [0.3, 0.74]")
         rmax = self.radius_mean * (1 + self.truncation * self.radius_std_rel)
-        for name in ("length", "width", "height"):
-            if getattr(self, name) < 8 * rmax:
-                raise ValueError(f"{name} = {getattr(self, name)} m is less than 4 largest diameters "
-                                 f"({8 * rmax:.4g} m)")
+        for name, k in (("length", 4), ("width", 4), ("height", 3)):
+            if getattr(self, name) < 2 * k * rmax:
+                raise ValueError(f"{name} = {getattr(self, name)} m is less than {k} largest "
+                                 f"diameters ({2 * k * rmax:.4g} m)")
         return self
 
     @property

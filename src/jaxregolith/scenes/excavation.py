@@ -115,6 +115,7 @@ class ExcavationScene:
         (0.6 mm/s after 0.4 s) -- the behaviour ``shared/notes/dem-contact-laws.md`` warns of.
       settle_gravity: gravity [m/s^2] the bed is poured under (one bed for Earth and Moon).
       push_height: radial height of the scoop's pushing and side plates [m].
+      skin_r: neighbour-list skin in largest radii (None: the engine's default, 0.2).
     """
 
     entry_angle: float
@@ -135,6 +136,7 @@ class ExcavationScene:
     cohesion: str = "jkr"
     settle_gravity: float = 9.8
     push_height: float = 0.05
+    skin_r: float | None = None
 
     def key(self) -> str:
         """Short hash of the scene (names checkpoints)."""
@@ -199,8 +201,9 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
         d = 2 * r_mean
         d_max = 0.205 * (1 - math.cos(alpha_bed))
         length = 2 * 0.205 * math.sin(alpha_bed) + 4 * d
-        width, height = 0.04 + 4 * d, d_max + 4 * d
-        kw = {"angular_speed": math.radians(60.0), "relax_time": 0.01, "sample_deg": 1.0}
+        width, height = 0.04 + 4 * d, d_max + 3 * d
+        kw = {"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
+              "skin_r": 0.5}
     if method == "compaction" and particle_density is None:
         particle_density = _table6_particle_density(bulk_density)
     spec = _bed.BedSpec(length=length, width=width, height=height, radius_mean=r_mean,
@@ -351,8 +354,8 @@ def _parking_angle(shovel, bed, radius, kept, dtype, step_deg: float = 0.25):
     radius) of every particle: the rough surface stands above its mean, where the tip enters."""
     from jaxregolith.dem.bodies import ShovelBody
 
-    x = jnp.asarray(bed.pos[kept], dtype)
-    r = radius[kept]
+    x = jnp.asarray(bed.pos[kept], dtype)  # frozen particles feel no wall: only mobile ones count
+    r = radius[np.nonzero(kept)[0]]
     gap = 0.1 * float(np.min(bed.radius))
     theta = -float(shovel.entry_angle)
     for _ in range(400):
@@ -462,10 +465,12 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     top = float(np.max(bed.pos[:, 2] + bed.radius))
     box = dem.Box((0.0, 0.0, 0.0), (bed.length, bed.width, max(top, float(shovel.pivot[2])) + 0.01),
                   (True, True, False))
-    cfg = dem.make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.cohesion)
+    skin = None if scene.skin_r is None else scene.skin_r * float(np.max(bed.radius))
+    cfg = dem.make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.cohesion,
+                          skin=skin)
     mobile, kept = select_particles(scene, bed, shovel, cfg.skin)
     idx = np.nonzero(kept)[0]
-    theta_park = _parking_angle(shovel, bed, radius, kept, dtype)
+    theta_park = _parking_angle(shovel, bed, radius, mobile, dtype)
     n_relax = int(math.ceil(scene.relax_time / dt))
     # the scoop waits at theta_park during the relaxation, then turns; theta = -alpha (entry,
     # the first sample's start) after n_relax + n_approach steps
