@@ -1,0 +1,24 @@
+"""notebooks/02_dem_vs_model.ipynb runs top to bottom in quick mode."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+NB = Path(__file__).resolve().parents[2] / "notebooks" / "02_dem_vs_model.ipynb"
+
+
+def test_notebook_runs_in_quick_mode(monkeypatch):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    monkeypatch.setenv("JAXREGOLITH_QUICK", "1")
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    monkeypatch.setenv("PYTHONPATH", src + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    nb = nbformat.read(NB, as_version=4)
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                                     resources={"metadata": {"path": str(NB.parent)}})
+    client.execute()
+    out = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                  for o in c.get("outputs", []))
+    assert "quick mode" in out
+    assert "lunar" in out or "virtual test curves" in out
