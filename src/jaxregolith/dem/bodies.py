@@ -43,6 +43,8 @@ class ShovelBody:
       t_start: simulation time [s] at which the tip enters the surface (theta = -alpha).
       period: [3] box periods [m] along periodic directions, 0 along the others.
       theta_park: rotation [rad] the scoop waits at before it starts turning (default: none).
+      approach_speedup: before ``t_start`` the scoop swings from ``theta_park`` towards the
+        entry angle this many times faster than ``omega`` (it is in the air, grazing peaks).
       material: static key into ``params.walls`` (default ``"tool"``).
     """
 
@@ -50,6 +52,7 @@ class ShovelBody:
     t_start: jax.Array
     period: jax.Array
     theta_park: jax.Array = -jnp.inf
+    approach_speedup: jax.Array = 1.0
     material: str = field(default="tool", metadata=dict(static=True))
 
     n_slots = _sh.N_PLATES
@@ -58,13 +61,18 @@ class ShovelBody:
     def torque_center(self):
         return self.shovel.pivot
 
+    def _rate(self, t):
+        return jnp.where(t < self.t_start, self.approach_speedup, 1.0) * self.shovel.angular_speed
+
     def theta(self, t):
         """Rotation angle [rad] at simulation time ``t``."""
-        return jnp.maximum(_sh.rotation_at(self.shovel, t - self.t_start), self.theta_park)
+        free = -self.shovel.entry_angle + self._rate(t) * (t - self.t_start)
+        return jnp.maximum(free, self.theta_park)
 
     def turning(self, t):
         """True while the scoop turns (after it leaves its parking angle)."""
-        return _sh.rotation_at(self.shovel, t - self.t_start) > self.theta_park
+        free = -self.shovel.entry_angle + self._rate(t) * (t - self.t_start)
+        return free > self.theta_park
 
     def unwrap(self, pos):
         """Minimum image of ``pos`` about the pivot along the periodic directions."""
@@ -87,8 +95,9 @@ class ShovelBody:
         n_geo = -(_sh.from_local(sh, theta, _sh.plate_normals_local(sh, q)) - sh.pivot)
         normal = jnp.where(ok[..., None], d / jnp.where(ok, dist, 1.0)[..., None], n_geo)
         on = self.turning(t)
-        vel = jnp.where(on, _sh.point_velocity(sh, theta, cp), 0.0)
-        omega = jnp.zeros_like(pos).at[:, 1].set(jnp.where(on, -sh.angular_speed, 0.0))
+        scale = jnp.where(on, self._rate(t) / sh.angular_speed, 0.0)
+        vel = scale * _sh.point_velocity(sh, theta, cp)
+        omega = jnp.zeros_like(pos).at[:, 1].set(-scale * sh.angular_speed)
         # the contact point is reported in the particle's own periodic image
         point = cp + (pos - x)[:, None, :]
         return WallContact(

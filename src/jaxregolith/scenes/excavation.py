@@ -39,7 +39,9 @@ against the full simulation; :data:`DEFAULT_CULL_MARGIN_D` is chosen from it.
   (mean diameter 6 mm: the tool's 40 mm width is 6.7 particles), surface energy scaled with the
   particle size (Gamma x 2) so the bulk cohesion, which scales as Gamma/R, is kept; shear
   modulus / 4 (overlaps stay below 1 % of the radius under the bed's own weight and the tool's
-  loads, and the time step doubles); dt = 25 % of the Rayleigh time; the bed no larger than the
+  loads, and the time step doubles); dt = 30 % of the Rayleigh time (EDEM's usual 20-30 %;
+  the engine accepts up to 40 %); neighbour skin half the largest radius (rebuilds, triggered by
+  the fastest particle, cost more than the extra pairs); the bed no larger than the
   shovel needs: length ``2 L sin(alpha) + 2 m``, width ``w + 2 m``, depth ``d_max + m`` with
   ``m = max(d_max, 4 d)`` (the failure zone reaches about one cut depth beyond the tool;
   at least four particles of undisturbed soil on every side), capped at the paper's bed. The
@@ -87,6 +89,12 @@ SCALES = ("cpu", "paper", "tiny")
 #: Default culling margin in mean particle diameters (chosen from
 #: ``benchmarks/excavation_culling.py``, see the README).
 DEFAULT_CULL_MARGIN_D = 2.0
+
+#: Time step of the pour, as a fraction of the Rayleigh time (the sweep's is the scene's).
+POUR_DT_FRACTION = 0.25
+#: The parked scoop swings to the entry angle this many times faster than it digs (it only
+#: grazes surface peaks on the way; the torque is recorded from theta = -alpha on).
+APPROACH_SPEEDUP = 5.0
 
 _PAPER_RADIUS = 1.5e-3
 _PAPER_G = 1.35e7
@@ -146,7 +154,7 @@ class ExcavationScene:
         """Short hash of what the bed depends on (names cached beds)."""
         b = replace(self.bed, bulk_density=0.0) if self.bed.method == "paper" else self.bed
         txt = repr((b, self.shear_modulus, self.surface_energy, self.settle_gravity,
-                    self.rolling, self.rolling_damping, self.cohesion, self.dt_fraction))
+                    self.rolling, self.rolling_damping, self.cohesion, POUR_DT_FRACTION))
         return hashlib.sha1(txt.encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:
@@ -192,9 +200,9 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
         kw = {}
     elif scale == "cpu":
         k = 2.0
-        r_mean, shear, gamma, dtf = k * _PAPER_RADIUS, _PAPER_G / 4.0, k * _PAPER_GAMMA, 0.25
+        r_mean, shear, gamma, dtf = k * _PAPER_RADIUS, _PAPER_G / 4.0, k * _PAPER_GAMMA, 0.3
         length, width, height = _bed_size(alpha_bed, 2 * r_mean)
-        kw = {}
+        kw = {"skin_r": 0.5}
     else:  # tiny: a test bed (coarse-grained 5/3, thin layers, fast shovel)
         k = 5.0 / 3.0
         r_mean, shear, gamma, dtf = k * _PAPER_RADIUS, _PAPER_G / 4.0, k * _PAPER_GAMMA, 0.25
@@ -311,7 +319,7 @@ def prepare_bed(scene: ExcavationScene, cache_dir=None, progress: bool = False) 
         rho_pour = 2900.0  # pour at Table 5's middle density; the packing is kept
     params = scene_params(scene, rho_pour, gravity=scene.settle_gravity)
     b = _bed.pour(spec, params, rolling=scene.rolling, cohesion=scene.cohesion,
-                  dt_fraction=scene.dt_fraction, progress=progress)
+                  dt_fraction=POUR_DT_FRACTION, progress=progress)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
@@ -474,11 +482,13 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     n_relax = int(math.ceil(scene.relax_time / dt))
     # the scoop waits at theta_park during the relaxation, then turns; theta = -alpha (entry,
     # the first sample's start) after n_relax + n_approach steps
-    n_approach = int(math.ceil((-scene.entry_angle - theta_park) / scene.angular_speed / dt))
+    n_approach = int(math.ceil((-scene.entry_angle - theta_park)
+                               / (APPROACH_SPEEDUP * scene.angular_speed) / dt))
     t_start = (n_relax + n_approach) * dt
     body = ShovelBody(shovel, jnp.asarray(t_start, dtype),
                       jnp.asarray([bed.length, bed.width, 0.0], dtype),
-                      theta_park=jnp.asarray(theta_park, dtype))
+                      theta_park=jnp.asarray(theta_park, dtype),
+                      approach_speedup=jnp.asarray(APPROACH_SPEEDUP, dtype))
     walls = (dem.floor(0.0, dtype=dtype), body)
 
     sweep_t = 2.0 * scene.entry_angle / scene.angular_speed
