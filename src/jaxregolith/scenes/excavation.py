@@ -88,7 +88,7 @@ SCALES = ("cpu", "paper", "tiny")
 
 #: Default culling margin in mean particle diameters (chosen from
 #: ``benchmarks/excavation_culling.py``, see the README).
-DEFAULT_CULL_MARGIN_D = 2.0
+DEFAULT_CULL_MARGIN_D = 4.0
 
 #: Time step of the pour, as a fraction of the Rayleigh time (the sweep's is the scene's).
 POUR_DT_FRACTION = 0.25
