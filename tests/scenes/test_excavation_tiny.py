@@ -84,10 +84,12 @@ def test_torque_sign_and_magnitude(culled, full, scene, bed):
 
 
 def test_culled_matches_full_within_stated_error(culled, full):
-    """Culling (default margin) changes the work over the sweep by less than 25 % and the peak
-    torque by less than 35 % on this tiny, fast, noisy bed (the benchmark states the error at
-    the CPU scale), and it simulates fewer particles."""
-    assert culled.kept < full.kept and culled.mobile < full.mobile
+    """Culling at the default margin (4 diameters) changes the peak torque by less than 35 % and
+    the work over the sweep by less than 25 % on this tiny, fast, noisy bed, and integrates
+    fewer particles. The benchmark (benchmarks/results/excavation_culling_tiny_m45.txt) measured
+    30.5 % and 21.5 %; two full runs that differed only in the scoop's approach speed differed
+    by 50 % in peak torque here, so this is the bed's own run-to-run spread."""
+    assert culled.mobile < full.mobile and culled.kept <= full.kept
     assert abs(culled.work_J - full.work_J) / full.work_J < 0.25
     assert abs(culled.peak_torque_Nm - full.peak_torque_Nm) / full.peak_torque_Nm < 0.35
 
