@@ -169,6 +169,18 @@ def _json_default(o):
     return str(o)
 
 
+def _git_commit() -> str:
+    """The source checkout's commit (``unknown`` outside a git checkout)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=Path(__file__).parent, timeout=10,
+                              check=True).stdout.strip() or "unknown"
+    except Exception:
+        return "unknown"
+
+
 def write_outputs(out, scene, bed, res, command=None) -> dict:
     """torque.csv (calibration schema), profile.csv, torque.png and summary.json in ``out``."""
     import numpy as np
@@ -183,7 +195,8 @@ def write_outputs(out, scene, bed, res, command=None) -> dict:
             "angular_speed_deg_s": math.degrees(scene.angular_speed), "tool_width_m": 0.04,
             "tool_length_m": 0.145, "tool_radius_m": 0.205, "density_kg_m3": bed.bulk_density}
     text = {"source": "dem", "model": "jaxregolith DEM virtual test bed (synthetic data)",
-            "command": cmd, "jaxregolith_version": __version__, "scale": scene.scale,
+            "command": cmd, "jaxregolith_version": __version__, "git_commit": _git_commit(),
+            "scale": scene.scale,
             "particles": str(res.particles), "particle_density_kg_m3": f"{bed.particle_density:.6g}",
             "solid_fraction": f"{bed.solid_fraction:.6g}",
             "mean_diameter_m": f"{2 * scene.bed.radius_mean:g}",
@@ -211,6 +224,7 @@ def write_outputs(out, scene, bed, res, command=None) -> dict:
                       f"{bed.bulk_density:.0f} kg/m3, g = {scene.gravity:g} m/s2"))
     summary = res.summary()
     summary.update({"command": cmd, "jaxregolith_version": __version__,
+                    "git_commit": _git_commit(),
                     "scene": scene.to_dict(), "bed": bed.summary(),
                     "scale_report": __import__("jaxregolith.scenes.excavation", fromlist=["x"])
                     .scene_report(scene, bed.particle_density)})
