@@ -1,0 +1,105 @@
+"""The excavation scene end to end on a tiny bed (about 800 spheres of 5 mm, 60 deg/s).
+
+One bed is poured per session (module fixture) and reused; the sweeps are short (0.4 s).
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith.excavation import kinematics
+from jaxregolith.scenes import excavation as ex
+
+ENTRY = 10.0
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("beds")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ex.make_scene(ENTRY, 1524.0, "earth", "tiny")
+
+
+@pytest.fixture(scope="module")
+def bed(scene, cache):
+    return ex.prepare_bed(scene, cache_dir=cache)
+
+
+@pytest.fixture(scope="module")
+def culled(scene, bed):
+    return ex.run_sweep(scene, bed)
+
+
+@pytest.fixture(scope="module")
+def full(scene, bed):
+    from dataclasses import replace
+
+    return ex.run_sweep(replace(scene, cull_margin=None), bed)
+
+
+def test_bed_reaches_the_bulk_density_the_paper_way(scene, bed):
+    assert bed.n == ex._bed.particle_count(scene.bed)
+    assert 0.3 < bed.solid_fraction < 0.7
+    assert bed.bulk_density == pytest.approx(1524.0, rel=1e-12)
+    assert bed.particle_density * bed.solid_fraction == pytest.approx(1524.0, rel=1e-12)
+    assert np.all(bed.pos[:, 2] - bed.radius > -1e-4)  # on the floor, not through it
+
+
+def test_particle_count_and_mass_conserved(culled, full, bed):
+    for res in (culled, full):
+        assert res.final_pos.shape == bed.pos.shape
+        assert np.all(np.isfinite(res.final_pos))
+        np.testing.assert_array_equal(res.radius, bed.radius)  # same particles, same masses
+        assert res.info["below_floor"] == 0
+
+
+def test_torque_sign_and_magnitude(culled, full, scene, bed):
+    """The soil resists the rotation, and the peak torque is within two decades of the paper's
+    model for a medium JLU-6 soil at the same entry angle (the tiny bed is 1-2 particles deep
+    and the shovel runs at 60 deg/s, so only the order of magnitude can be asked for)."""
+    import jax.numpy as jnp
+
+    from jaxregolith import params
+    from jaxregolith.excavation import ModelConfig, torque_curve
+
+    for res in (culled, full):
+        tq = res.torque_Nm
+        assert np.all(np.isfinite(tq))
+        assert np.mean(tq) > 0 and tq.max() > 0
+    op = params.Operation(entry_angle=jnp.asarray(scene.entry_angle),
+                          angular_speed=jnp.asarray(scene.angular_speed), gravity=jnp.asarray(9.8))
+    curve = torque_curve(ModelConfig(), params.soil_preset("medium"), params.shovel_preset(), op, 51)
+    t_model = float(np.max(np.asarray(curve.torque)))
+    assert 0.01 * t_model < full.peak_torque_Nm < 100 * t_model, (full.peak_torque_Nm, t_model)
+    # the samples tile the sweep [-alpha, alpha]; depth follows the shared kinematics exactly
+    assert culled.rotation_deg[0] == pytest.approx(-ENTRY + 0.5, abs=0.05)
+    assert culled.rotation_deg[-1] < ENTRY
+    np.testing.assert_allclose(culled.depth_m, kinematics.depth(
+        np.radians(culled.rotation_deg), scene.entry_angle, 0.205), atol=1e-15)
+
+
+def test_culled_matches_full_within_stated_error(culled, full):
+    """Culling at the default margin (4 diameters) changes the peak torque by less than 35 % and
+    the work over the sweep by less than 25 % on this tiny, fast, noisy bed, and integrates
+    fewer particles. The benchmark (benchmarks/results/excavation_culling_tiny_m45.txt) measured
+    30.5 % and 21.5 %; two full runs that differed only in the scoop's approach speed differed
+    by 50 % in peak torque here, so this is the bed's own run-to-run spread."""
+    assert culled.mobile < full.mobile and culled.kept <= full.kept
+    assert abs(culled.work_J - full.work_J) / full.work_J < 0.25
+    assert abs(culled.peak_torque_Nm - full.peak_torque_Nm) / full.peak_torque_Nm < 0.35
+
+
+def test_resume_gives_the_same_result(scene, bed, culled, tmp_path):
+    part = ex.run_sweep(scene, bed, checkpoint_dir=tmp_path, stop_after_samples=7,
+                        checkpoint_every_s=1e9)
+    assert part.info["samples"] == 7 and not part.info["complete"]
+    resumed = ex.run_sweep(scene, bed, checkpoint_dir=tmp_path)
+    assert resumed.info["complete"]
+    np.testing.assert_array_equal(resumed.torque_Nm, culled.torque_Nm)
+    np.testing.assert_array_equal(resumed.final_pos, culled.final_pos)
+    assert resumed.steps == culled.steps
