@@ -32,12 +32,7 @@ def plot_sweep(path, rotation_deg, torque_Nm, resistance_N, title: str = "") -> 
     a2.set_ylabel("force on the shovel [N]")
     a2.axhline(0.0, color="0.6", lw=0.6)
     a2.legend(fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def plot_study(path, rows, title: str = "") -> Path:
@@ -67,6 +62,11 @@ def plot_study(path, rows, title: str = "") -> Path:
     a2.set_xlabel("digging angle (total sweep 2 alpha) [deg]")
     a2.set_ylabel("sampled mass [g]")
     a2.legend(fontsize=7)
+    return _save(plt, fig, path, title)
+
+
+def _save(plt, fig, path, title: str) -> Path:
+    """Title (if any), write the PNG and close the figure."""
     if title:
         fig.suptitle(title, fontsize=10)
     path = Path(path)
