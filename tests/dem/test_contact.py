@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.test_util import check_grads
 
 from jaxregolith.dem import contact as c
 from jaxregolith.dem.materials import Elastic, Interaction, effective_moduli, pair_material
@@ -129,10 +130,31 @@ def test_features_switched_off_are_not_traced():
 
     hertz_names, n_hertz = _primitives(law(c.Features(friction=False, damping=False)))
     jkr_names, n_jkr = _primitives(law(c.Features(friction=False, damping=False, cohesion="jkr")))
-    assert "cbrt" not in hertz_names and "cbrt" in jkr_names
+    # JKR's cube roots are exp(log(x)/3) (contact.cbrt_pos): the exp marks the JKR branch
+    assert "exp" not in hertz_names and "exp" in jkr_names
     _, n_roll = _primitives(law(c.Features(rolling="cdt")))
     _, n_fric = _primitives(law(c.Features()))
     assert n_hertz < n_fric < n_roll
+
+
+@pytest.mark.parametrize("dtype, rtol", [(jnp.float64, 5e-15), (jnp.float32, 4e-6)])
+def test_cbrt_pos_matches_numpy(dtype, rtol):
+    # the arguments JKR meets: a_0^3 ~ 1e-21..1e-12 m^3 and Cardano's 0.25..10
+    x = np.concatenate([np.logspace(-21, -12, 50), np.linspace(0.25, 10.0, 50)])
+    got = np.asarray(c.cbrt_pos(jnp.asarray(x, dtype)), np.float64)
+    ref = np.cbrt(np.asarray(x, dtype).astype(np.float64))
+    np.testing.assert_allclose(got, ref, rtol=rtol)
+    # zero, with a zero (finite) gradient, at and below 0
+    assert float(c.cbrt_pos(jnp.asarray(0.0, dtype))) == 0.0
+    g = jax.grad(lambda v: c.cbrt_pos(v))(jnp.asarray(-1.0, dtype))
+    assert float(g) == 0.0
+
+
+def test_cbrt_pos_gradients():
+    check_grads(c.cbrt_pos, (jnp.asarray([0.3, 1.0, 7.0]),), order=2, modes=("fwd", "rev"))
+    # a JKR-sized argument, scaled so the finite-difference step stays inside x > 0
+    check_grads(lambda u: c.cbrt_pos(u * 1e-18) * 1e6, (jnp.asarray([0.5, 2.0]),), order=2,
+                modes=("fwd", "rev"))
 
 
 def test_bad_feature_names_raise():

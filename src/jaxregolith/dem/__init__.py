@@ -85,6 +85,7 @@ from jaxregolith.dem.materials import (
     pair_material,
     table5_params,
 )
+from jaxregolith._xla import compiler_options
 from jaxregolith.dem.state import DEMState, PairList, Particles, make_particles, mass_and_inertia, sort_by_cell
 
 __all__ = [
@@ -97,4 +98,5 @@ __all__ = [
     "DEMParams", "Elastic", "Interaction", "PairMaterial", "WallMaterial", "effective_moduli",
     "pair_material", "table5_params",
     "DEMState", "PairList", "Particles", "make_particles", "mass_and_inertia", "sort_by_cell",
+    "compiler_options",
 ]

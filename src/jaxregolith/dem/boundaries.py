@@ -79,7 +79,13 @@ class Box:
         for k in range(3):
             c = x[k] if axis == 0 else x[..., k]
             if self.periodic[k]:
-                c = self.lo[k] + jnp.mod(c - self.lo[k], self.length[k])
+                # c - L floor(c / L), not jnp.mod: XLA's CPU remainder is ~40x slower (measured
+                # 0.66 ms vs 15 us for 31k float32 values); the where keeps [lo, hi) when the
+                # product rounds up to L
+                length = self.length[k]
+                c = c - self.lo[k]
+                c = c - length * jnp.floor(c / length)
+                c = self.lo[k] + jnp.where(c >= length, c - length, c)
             cols.append(c)
         return jnp.stack(cols, axis=axis)
 

@@ -77,6 +77,7 @@ __all__ = [
     "safe_normalize",
     "safe_sqrt",
     "hertz",
+    "cbrt_pos",
     "jkr_scale",
     "jkr_contact_radius",
     "jkr_force",
@@ -187,7 +188,9 @@ def safe_normalize(v, axis=0):
     """v / |v|, and 0 (with zero gradient) where v = 0."""
     sq = jnp.sum(v * v, axis=axis, keepdims=True)
     pos = sq > 0
-    inv = jnp.where(pos, jax.lax.rsqrt(jnp.where(pos, sq, 1.0)), 0.0)
+    # sqrt(1/x), not rsqrt(x) (or 1/sqrt(x), which XLA rewrites to rsqrt): XLA's CPU rsqrt is
+    # not vectorised, ~4x slower than a divide and a sqrt
+    inv = jnp.where(pos, jnp.sqrt(1.0 / jnp.where(pos, sq, 1.0)), 0.0)
     return v * inv
 
 
@@ -223,9 +226,20 @@ def hertz_energy(delta, r_star, e_star):
     return (8.0 / 15.0) * e_star * a**5 / r_star**2
 
 
+def cbrt_pos(x):
+    """x^{1/3} for x > 0 as exp(log(x)/3) (0, with zero gradient, for x <= 0).
+
+    XLA's CPU ``cbrt`` is a scalar library call, ~7x slower than exp and log together
+    (0.42 ms vs 0.06 ms for 31k float32 values); the relative error, |log x| ulp, is below
+    3e-6 (float32) and 5e-15 (float64) for the arguments met here.
+    """
+    pos = x > 0
+    return jnp.where(pos, jnp.exp(jnp.log(jnp.where(pos, x, 1.0)) * (1.0 / 3.0)), 0.0)
+
+
 def jkr_scale(r_star, e_star, gamma):
     """JKR length scale a_0 = (pi Gamma R*^2 / E*)^{1/3} [m] (Gamma > 0)."""
-    return jnp.cbrt(math.pi * gamma * r_star**2 / e_star)
+    return cbrt_pos(math.pi * gamma * r_star**2 / e_star)
 
 
 def jkr_critical_overlap(r_star, e_star, gamma):
@@ -247,7 +261,7 @@ def jkr_contact_radius(delta, r_star, e_star, gamma):
     a0 = jkr_scale(r_star, e_star, gamma)
     d = delta * r_star / a0**2
     disc = 1.0 / 16.0 + d**3 / 27.0
-    s = jnp.cbrt(0.25 + safe_sqrt(disc))
+    s = cbrt_pos(0.25 + safe_sqrt(disc))
     t = d / (3.0 * s)
     y = 0.5 / (s * s + s * t + t * t)
     w = jnp.sqrt(2.0 * y)

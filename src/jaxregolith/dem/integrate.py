@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith._validate import check_range, is_concrete
+from jaxregolith import _xla
 from jaxregolith.dem import neighbors
 from jaxregolith.dem.boundaries import Box
 from jaxregolith.dem.contact import (
@@ -233,6 +234,20 @@ def _derived(particles: Particles, params: DEMParams):
     return m, inertia
 
 
+def _pair_sum(f, tau_i, tau_j, i, j, n):
+    """[N, 6] sums of (f, tau_i) over the pairs' i sides and (-f, tau_j) over their j sides.
+
+    Two scatters along the particle axis of a component-first [6, N + 1] buffer (padding slots
+    add into column N). In one process on the benchmark bed this and a single segment_sum over
+    the concatenated [2P, 6] data timed within 3% of each other in float32; in float64 it was
+    the fastest of the three layouts tried (by 5%).
+    """
+    dtype = f.dtype
+    out = (jnp.zeros((6, n + 1), dtype).at[:, i].add(jnp.concatenate([f, tau_i]))
+           .at[:, j].add(jnp.concatenate([-f, tau_j])))
+    return out[:, :n].T
+
+
 def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, params: DEMParams,
                    config: DEMConfig, walls, t, derived, dt_hist):
     """All contact forces and torques, with gravity, for one configuration.
@@ -296,9 +311,7 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     if rolling_on:
         tau_i = tau_i + res.torque_r
         tau_j = tau_j - res.torque_r
-    data = jnp.concatenate([jnp.concatenate([f, tau_i]), jnp.concatenate([-f, tau_j])], axis=1)
-    seg = jnp.concatenate([i, j])
-    summed = jax.ops.segment_sum(data.T, seg, num_segments=n + 1)[:n]  # [N, 6]
+    summed = _pair_sum(f, tau_i, tau_j, i, j, n)
     force, torque = summed[:, :3], summed[:, 3:]
     n_contacts = jnp.sum(res.active, dtype=jnp.int32)
     max_overlap = jnp.max(jnp.where(res.active, delta, 0.0))
@@ -424,7 +437,7 @@ def _prime(state: DEMState, params, config, walls):
     return replace(state, particles=replace(p, force=force, torque=torque))
 
 
-_prime_jit = jax.jit(_prime, static_argnums=(2,))
+_prime_jit = _xla.jit(_prime, static_argnums=(2,))
 
 
 # --------------------------------------------------------------------------------------------
@@ -468,7 +481,7 @@ def rollout(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_s
     return final, outs
 
 
-_rollout_jit = jax.jit(rollout, static_argnames=("config", "n_steps", "checkpoint_every"))
+_rollout_jit = _xla.jit(rollout, static_argnames=("config", "n_steps", "checkpoint_every"))
 
 
 class SimulationResult(NamedTuple):

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxregolith import _xla
 from jaxregolith.dem.boundaries import Box
 from jaxregolith.dem.state import PairList
 
@@ -112,7 +113,8 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     for k in range(3):
         ck = nc[..., k]
         if box.periodic[k]:
-            ck = jnp.mod(ck, dims[k])
+            # offsets are -1, 0, 1: one wrap each way (XLA's CPU integer remainder is slow)
+            ck = jnp.where(ck < 0, ck + dims[k], jnp.where(ck >= dims[k], ck - dims[k], ck))
         else:
             ok = ok & (ck >= 0) & (ck < dims[k])
             ck = jnp.clip(ck, 0, dims[k] - 1)
@@ -230,9 +232,9 @@ def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float):
     return jnp.max(d2) > (0.5 * skin) ** 2
 
 
-_count_jit = jax.jit(count_pairs, static_argnums=(2, 3, 4))
-_occ_jit = jax.jit(cell_occupancy, static_argnums=(1, 2))
-_rebuild_jit = jax.jit(rebuild, static_argnums=(3, 4, 5, 6))
+_count_jit = _xla.jit(count_pairs, static_argnums=(2, 3, 4))
+_occ_jit = _xla.jit(cell_occupancy, static_argnums=(1, 2))
+_rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6))
 
 
 def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
