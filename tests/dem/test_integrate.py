@@ -1,6 +1,7 @@
 """Integration, driver safety nets (overflow, divergence, dt), frozen particles, outputs."""
 
 import math
+from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
@@ -186,3 +187,46 @@ def test_moon_gravity_preset():
     np.testing.assert_allclose(np.asarray(p.gravity), [0, 0, -1.633])
     with pytest.raises(ValueError, match="Table 5 level"):
         dem.table5_params(2600.0)
+
+
+def test_wall_candidates_give_the_same_trajectory():
+    # the floor tested only against a list of particles: all of them (shuffled, with padding)
+    # or only the bottom layer (the lattice runs z fastest: indices 0, 3, 6, ...), which alone
+    # reaches the floor in these steps; both must reproduce the full run
+    state, params, cfg, walls = _scene(**CAP)
+    n = state.particles.n
+    ref = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK)
+    assert np.all(np.isinf(ref.outputs.untested_room))
+    rng = np.random.default_rng(0)
+    every = np.concatenate([rng.permutation(n), [n, n + 5]]).astype(np.int32)
+    bottom = np.concatenate([np.arange(0, n, 3), [n] * 4]).astype(np.int32)
+    pos0 = state.particles.pos
+    slack = pos0[:, 2] - state.particles.radius  # gap to the floor
+    for cand in (every, bottom):
+        w = (replace(walls[0], candidates=jnp.asarray(cand), ref_pos=pos0, slack=slack),)
+        st = dem.init_state(state.particles, params, cfg, w, **CAP)
+        res = dem.simulate(st, params, cfg, w, CHUNK, chunk=CHUNK)
+        np.testing.assert_allclose(res.state.particles.pos, ref.state.particles.pos,
+                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.outputs.wall_force, ref.outputs.wall_force,
+                                   rtol=1e-9, atol=1e-12)
+        room = res.outputs.untested_room[:, 0]
+        if cand is every:
+            assert np.all(np.isinf(room))
+        else:  # the upper layers never came near the floor
+            assert np.all(np.isfinite(room)) and np.all(room > 0)
+    # one more step: the room is the unlisted particles' gap minus how far they moved
+    _, out = dem.step(res.state, params, cfg, w)
+    p = res.state.particles
+    m, _ = dem.mass_and_inertia(p.radius, params.density)
+    v_half = np.asarray(p.vel) + 0.5 * cfg.dt * np.asarray(p.force) / np.asarray(m)[:, None]
+    x_new = np.asarray(p.pos) + cfg.dt * v_half  # (nothing crosses a periodic side here)
+    unlisted = np.ones(n, bool)
+    unlisted[bottom[bottom < n]] = False
+    moved = np.linalg.norm(x_new - np.asarray(pos0), axis=1)
+    expected = np.min((np.asarray(slack) - moved)[unlisted])
+    assert float(out.untested_room[0]) == pytest.approx(expected, rel=1e-9)
+    # a slack too small for the motion is reported as negative room
+    w_bad = (replace(w[0], slack=jnp.zeros(n)),)
+    _, out_bad = dem.step(res.state, params, cfg, w_bad)
+    assert float(out_bad.untested_room[0]) < 0

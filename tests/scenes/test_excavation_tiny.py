@@ -103,3 +103,21 @@ def test_resume_gives_the_same_result(scene, bed, culled, tmp_path):
     np.testing.assert_array_equal(resumed.torque_Nm, culled.torque_Nm)
     np.testing.assert_array_equal(resumed.final_pos, culled.final_pos)
     assert resumed.steps == culled.steps
+
+
+def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, tmp_path):
+    """The scoop and floor tested only against listed particles (the cpu and paper scales'
+    default) give the same torque as testing every particle, up to round-off that the bed's
+    chaos amplifies (1e-13 in the first sample, 1e-7 by the fourth, measured); a particle
+    missed by a list would change a sample at order one."""
+    from dataclasses import replace
+
+    n = 4
+    lists = ex.run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
+                         checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
+    every = ex.run_sweep(scene, bed, stop_after_samples=n, checkpoint_dir=tmp_path / "every",
+                         checkpoint_every_s=1e9)
+    assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in every.info
+    assert lists.info["wall_list_mean"] < lists.mobile
+    np.testing.assert_allclose(lists.torque_Nm, every.torque_Nm, rtol=1e-4,
+                               atol=1e-4 * np.max(np.abs(every.torque_Nm)))

@@ -46,6 +46,9 @@ class ShovelBody:
       approach_speedup: before ``t_start`` the scoop swings from ``theta_park`` towards the
         entry angle this many times faster than ``omega`` (it is in the air, grazing peaks).
       material: static key into ``params.walls`` (default ``"tool"``).
+      candidates, ref_pos, slack: optional list of the only particles the engine tests against
+        the scoop (the engine's ``Wall.candidates``); None: all. The excavation scene lists the
+        particles near the volume the scoop sweeps in each stretch of the run.
     """
 
     shovel: _sh.Shovel
@@ -54,6 +57,9 @@ class ShovelBody:
     theta_park: jax.Array = -jnp.inf
     approach_speedup: jax.Array = 1.0
     material: str = field(default="tool", metadata=dict(static=True))
+    candidates: jax.Array | None = None
+    ref_pos: jax.Array | None = None
+    slack: jax.Array | None = None
 
     n_slots = _sh.N_PLATES
 

@@ -118,6 +118,12 @@ class Wall(Protocol):
     * ``material`` (static str): key into ``params.walls``.
     * ``torque_center`` ([3] array): the point the reported torque is taken about.
     * ``contacts(pos [N,3], radius [N], t) -> WallContact``: pure, differentiable.
+    * optional ``candidates`` ([K] int32 array or None): the only particles the engine tests
+      against this wall (indices >= N are padding), with ``ref_pos`` ([N, 3], positions when
+      the list was made) and ``slack`` ([N] m, how far each particle may move from there
+      before it could touch the wall). The engine reports the smallest room left to an
+      unlisted particle (``StepOutput.untested_room``, < 0: the list was too short, redo the
+      steps) and resets the histories of unlisted particles.
     """
 
     n_slots: int
@@ -141,6 +147,9 @@ class Plane:
       velocity: [3] wall velocity [m/s] (default 0).
       torque_center: [3] point the reported torque is taken about [m] (default origin).
       material: static key into ``params.walls``.
+      candidates, ref_pos, slack: optional list of the only particles tested against the plane,
+        with their positions when listed and how far they may move (see :class:`Wall`); None:
+        all.
     """
 
     point: jax.Array
@@ -148,6 +157,9 @@ class Plane:
     velocity: jax.Array = (0.0, 0.0, 0.0)
     torque_center: jax.Array = (0.0, 0.0, 0.0)
     material: str = field(default="floor", metadata=dict(static=True))
+    candidates: jax.Array | None = None
+    ref_pos: jax.Array | None = None
+    slack: jax.Array | None = None
 
     n_slots = 1
 

@@ -44,6 +44,7 @@ from jaxregolith.dem.contact import (
     hertz_energy,
     jkr_scale,
     safe_norm,
+    safe_sqrt,
 )
 from jaxregolith.dem.materials import DEMParams, effective_moduli, pair_material
 from jaxregolith.dem.state import OK, DEMState, Particles, mass_and_inertia
@@ -169,12 +170,17 @@ class StepOutput(NamedTuple):
       wall_torque: [W, 3] torque each wall/body receives about its ``torque_center`` [N m].
       n_contacts: int32, active particle--particle contacts.
       max_overlap: largest particle--particle or particle--wall overlap [m].
+      untested_room: [W] for a wall with a ``candidates`` list, the smallest room left to a
+        mobile particle *not* on it: its ``slack`` minus how far it has moved from ``ref_pos``
+        [m] (inf for walls that test every particle). Negative: an unlisted particle may have
+        reached the wall, and the steps must be redone with a longer list.
     """
 
     wall_force: jax.Array
     wall_torque: jax.Array
     n_contacts: jax.Array
     max_overlap: jax.Array
+    untested_room: jax.Array
 
 
 # --------------------------------------------------------------------------------------------
@@ -317,47 +323,75 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     max_overlap = jnp.max(jnp.where(res.active, delta, 0.0))
 
     # ---- walls and bodies -------------------------------------------------------------------
-    wall_f, wall_t, new_wt, new_wr = [], [], [], []
+    wall_f, wall_t, new_wt, new_wr, untested = [], [], [], [], []
     for w, wall in enumerate(walls):
-        wc = wall.contacts(particles.pos, radius, t)
+        cand = getattr(wall, "candidates", None)
+        if cand is None:  # every particle is tested against this wall
+            sel, pos_w, rad_w, mass_w, mob_w = None, particles.pos, radius, mass, mobile
+            vel_w, omega_w = vel_t, omega_t
+            hist_t, hist_r = wall_tangential[w], wall_rolling[w]
+            untested.append(jnp.asarray(jnp.inf, dtype))
+        else:  # only the listed particles (padding: index >= N)
+            in_list = cand < n
+            sel = jnp.where(in_list, cand, 0)
+            pos_w, rad_w, mass_w = particles.pos[sel], radius[sel], mass[sel]
+            mob_w = mobile[sel] & in_list
+            vel_w, omega_w = vel_t[:, sel], omega_t[:, sel]
+            hist_t, hist_r = wall_tangential[w][:, sel], wall_rolling[w][:, sel]
+            tested = jnp.zeros(n + 1, bool).at[cand].set(True, mode="drop")[:n]
+            moved = safe_norm(box.displacement(jnp.asarray(wall.ref_pos, dtype), particles.pos),
+                              axis=-1)
+            room = jnp.where(mobile & ~tested, jnp.asarray(wall.slack, dtype) - moved, jnp.inf)
+            untested.append(jnp.min(room))
+        wc = wall.contacts(pos_w, rad_w, t)
         wm = params.walls[wall.material]
         wmat = pair_material(params.particle, wm.elastic, wm.interaction)
         normal = jnp.moveaxis(wc.normal, -1, 0)  # [3, N, S]
         point = jnp.moveaxis(wc.point, -1, 0)
-        lever = point - pos_t[:, :, None]
+        lever = point - pos_w.T[:, :, None]
         shape = wc.overlap.shape
-        r_b = jnp.broadcast_to(radius[:, None], shape)
-        m_b = jnp.broadcast_to(mass[:, None], shape)
-        wv = jnp.broadcast_to(omega_t[:, :, None], (3,) + shape)
-        vw_rel = vel_t[:, :, None] + cross(wv, lever) - jnp.moveaxis(wc.velocity, -1, 0)
+        r_b = jnp.broadcast_to(rad_w[:, None], shape)
+        m_b = jnp.broadcast_to(mass_w[:, None], shape)
+        wv = jnp.broadcast_to(omega_w[:, :, None], (3,) + shape)
+        vw_rel = vel_w[:, :, None] + cross(wv, lever) - jnp.moveaxis(wc.velocity, -1, 0)
         ww_rel = wv - jnp.moveaxis(wc.angular_velocity, -1, 0)
-        wvalid = wc.valid & mobile[:, None]
+        wvalid = wc.valid & mob_w[:, None]
         inertia_rw = 1.4 * m_b * r_b**2 if epsd else r_b
         wgeom = ContactGeometry(normal, wc.overlap, wvalid, vw_rel, ww_rel, r_b, m_b, inertia_rw)
-        wres = contact_law(wgeom, wmat, wall_tangential[w], wall_rolling[w], dt_hist, features)
+        wres = contact_law(wgeom, wmat, hist_t, hist_r, dt_hist, features)
         fw = wres.force  # on the particles [3, N, S]
         tw = cross(lever, fw)
         if rolling_on:
             tw = tw + wres.torque_r
-        force = force + jnp.sum(fw, axis=2).T
-        torque = torque + jnp.sum(tw, axis=2).T
+        if sel is None:
+            force = force + jnp.sum(fw, axis=2).T
+            torque = torque + jnp.sum(tw, axis=2).T
+            new_wt.append(wres.tangential)
+            new_wr.append(wres.rolling)
+        else:  # padding rows carry zero force (mob_w False) and are dropped from the histories
+            force = force.at[sel].add(jnp.sum(fw, axis=2).T)
+            torque = torque.at[sel].add(jnp.sum(tw, axis=2).T)
+            # unlisted particles cannot touch the wall: their histories are reset
+            new_wt.append(jnp.zeros_like(wall_tangential[w]).at[:, cand].set(
+                wres.tangential, mode="drop"))
+            new_wr.append(jnp.zeros_like(wall_rolling[w]).at[:, cand].set(
+                wres.rolling, mode="drop"))
         center = jnp.asarray(wall.torque_center, dtype)
         wall_f.append(-jnp.sum(fw, axis=(1, 2)))
         body_t = -jnp.sum(cross(point - center[:, None, None], fw), axis=(1, 2))
         if rolling_on:
             body_t = body_t - jnp.sum(wres.torque_r, axis=(1, 2))
         wall_t.append(body_t)
-        new_wt.append(wres.tangential)
-        new_wr.append(wres.rolling)
         max_overlap = jnp.maximum(max_overlap, jnp.max(jnp.where(wres.active, wc.overlap, 0.0)))
 
     g = jnp.asarray(params.gravity, dtype)
     force = force + jnp.where(mobile[:, None], mass[:, None] * g, 0.0)
     if walls:
-        wf, wt = jnp.stack(wall_f), jnp.stack(wall_t)
+        wf, wt, us = jnp.stack(wall_f), jnp.stack(wall_t), jnp.stack(untested)
     else:
         wf = wt = jnp.zeros((0, 3), dtype)
-    out = StepOutput(wf, wt, n_contacts, max_overlap)
+        us = jnp.zeros((0,), dtype)
+    out = StepOutput(wf, wt, n_contacts, max_overlap, us)
     return force, torque, (res.tangential, res.rolling), (tuple(new_wt), tuple(new_wr)), out
 
 

@@ -124,6 +124,12 @@ class ExcavationScene:
       settle_gravity: gravity [m/s^2] the bed is poured under (one bed for Earth and Moon).
       push_height: radial height of the scoop's pushing and side plates [m].
       skin_r: neighbour-list skin in largest radii (None: the engine's default, 0.2).
+      wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
+        scoop and the floor are tested only against the mobile particles within this many mean
+        diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
+        (the engine's ``Wall.candidates``); a stretch in which an unlisted particle moved fast
+        enough to cover the margin is redone with the margin doubled. None: test every
+        particle (the full computation).
     """
 
     entry_angle: float
@@ -145,6 +151,7 @@ class ExcavationScene:
     settle_gravity: float = 9.8
     push_height: float = 0.05
     skin_r: float | None = None
+    wall_list_margin_d: float | None = 2.0
 
     def key(self) -> str:
         """Short hash of the scene (names checkpoints)."""
@@ -211,7 +218,7 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
         length = 2 * 0.205 * math.sin(alpha_bed) + 4 * d
         width, height = 0.04 + 4 * d, d_max + 3 * d
         kw = {"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
-              "skin_r": 0.5}
+              "skin_r": 0.5, "wall_list_margin_d": None}  # the lists would hold most particles
     if method == "compaction" and particle_density is None:
         particle_density = _table6_particle_density(bulk_density)
     spec = _bed.BedSpec(length=length, width=width, height=height, radius_mean=r_mean,
@@ -434,6 +441,88 @@ class SweepResult:
                 **self.info}
 
 
+class _WallLists:
+    """The scoop's and the floor's candidate lists for each stretch of a sweep (skip the
+    particle--tool tests that cannot touch; :attr:`ExcavationScene.wall_list_margin_d`).
+
+    For a stretch in which the scoop turns from ``th0`` to ``th1``, the scoop's list holds the
+    mobile particles within ``r + margin`` of the volume it sweeps (``shovel.swept_distance``,
+    positions at the stretch's start, taken to the minimum image about the pivot); the floor's
+    those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
+    (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
+    than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
+    the margin doubled. One capacity for the whole run (1.25 x the first list, grown when a
+    stretch needs more: one compile per growth).
+    """
+
+    def __init__(self, scene, bed, shovel, radius, mobile, dtype):
+        self.enabled = scene.wall_list_margin_d is not None
+        self.margin = (0.0 if not self.enabled
+                       else float(scene.wall_list_margin_d) * 2.0 * scene.bed.radius_mean)
+        self.shovel = shovel
+        self.radius = np.asarray(radius, np.float64)
+        self.mobile = np.asarray(mobile, bool)
+        self.n = self.radius.size
+        self.dtype = dtype
+        self.period = np.array([bed.length, bed.width, 0.0])
+        self.redone = 0
+        self.capacity = None
+        self.sizes = []
+        self._dist = jax.jit(_sh.swept_distance)
+
+    def _gaps(self, pos, th0, th1):
+        x = np.asarray(pos, np.float64)
+        pivot = np.asarray(self.shovel.pivot, np.float64)
+        per = self.period
+        d = x - pivot
+        d = np.where(per > 0, d - per * np.round(d / np.where(per > 0, per, 1.0)), d)
+        lo, hi = min(th0, th1), max(th0, th1)
+        dist = np.asarray(self._dist(self.shovel, jnp.asarray(d + pivot, self.dtype),
+                                     jnp.asarray(lo, self.dtype), jnp.asarray(hi, self.dtype)))
+        return x[:, 2] - self.radius, dist - self.radius  # floor, tool
+
+    def _padded(self, ids):
+        out = np.full(self.capacity, self.n, np.int32)
+        out[:ids.size] = ids
+        return jnp.asarray(out)
+
+    def walls(self, walls, pos, th0, th1, margin=None):
+        """``walls`` with the lists of the stretch [th0, th1] set (unchanged if disabled)."""
+        if not self.enabled:
+            return walls
+        margin = self.margin if margin is None else margin
+        gaps = self._gaps(pos, th0, th1)
+        ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
+        need = max(i.size for i in ids)
+        if self.capacity is None or need > self.capacity:
+            self.capacity = int(math.ceil(1.25 * max(need, 8)))
+        self.sizes.append(ids[1].size)
+        ref = jnp.asarray(pos, self.dtype)
+        return tuple(replace(w, candidates=self._padded(i), ref_pos=ref,
+                             slack=jnp.asarray(g, self.dtype))
+                     for w, i, g in zip(walls, ids, gaps))
+
+    def simulate(self, state, params, cfg, walls, n_steps, th0, th1):
+        """``dem.simulate`` over one stretch with the lists, redone while they were too short."""
+        from jaxregolith import dem
+
+        margin = self.margin
+        while True:
+            w = self.walls(walls, state.particles.pos, th0, th1, margin)
+            res = dem.simulate(state, params, cfg, w, n_steps=n_steps, chunk=n_steps)
+            if not self.enabled or float(np.min(res.outputs.untested_room)) >= 0.0:
+                return res
+            self.redone += 1
+            margin *= 2.0
+
+    def info(self) -> dict:
+        if not self.enabled:
+            return {"wall_list_margin_m": None}
+        return {"wall_list_margin_m": self.margin, "wall_list_capacity": self.capacity,
+                "wall_list_mean": float(np.mean(self.sizes)) if self.sizes else 0.0,
+                "wall_lists_redone": self.redone}
+
+
 def _atomic_save(path: Path, **arrays):
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
@@ -490,6 +579,7 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
                       theta_park=jnp.asarray(theta_park, dtype),
                       approach_speedup=jnp.asarray(APPROACH_SPEEDUP, dtype))
     walls = (dem.floor(0.0, dtype=dtype), body)
+    lists = _WallLists(scene, bed, shovel, radius[idx], mobile[idx], dtype)
 
     sweep_t = 2.0 * scene.entry_angle / scene.angular_speed
     # whole sample intervals that end at (or within one step before) theta = +alpha
@@ -521,11 +611,12 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     else:
         parts = dem.make_particles(jnp.asarray(bed.pos[idx], dtype), radius[idx],
                                    mobile=jnp.asarray(mobile[idx]))
-        state = dem.init_state(parts, params, cfg, walls)
+        state = dem.init_state(parts, params, cfg, lists.walls(walls, parts.pos, theta_park,
+                                                                -scene.entry_angle))
         t0 = time.perf_counter()
         if n_relax + n_approach:
-            state = dem.simulate(state, params, cfg, walls, n_steps=n_relax + n_approach,
-                                 chunk=n_relax + n_approach).state
+            state = lists.simulate(state, params, cfg, walls, n_relax + n_approach,
+                                   theta_park, -scene.entry_angle).state
         wall_used += time.perf_counter() - t0
         if snapshot_fn is not None:
             snapshot_fn("entry", whole(state), -scene.entry_angle)
@@ -549,7 +640,9 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
     try:
         while done < n_samples:
             t0 = time.perf_counter()
-            res = dem.simulate(state, params, cfg, walls, n_steps=seg, chunk=seg)
+            th0 = -scene.entry_angle + scene.angular_speed * done * seg * dt
+            res = lists.simulate(state, params, cfg, walls, seg, th0,
+                                 th0 + scene.angular_speed * seg * dt)
             state = res.state
             wt = res.outputs.wall_torque[:, 1, :]
             wf = res.outputs.wall_force[:, 1, :]
@@ -610,7 +703,7 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
             "bulk_density_kg_m3": bed.bulk_density, "surface_z_m": bed.surface_z,
             "pivot_m": [float(v) for v in np.asarray(shovel.pivot)],
             "below_floor": escaped, "pair_capacity": int(state.pairs.capacity),
-            "neighbour_builds": int(state.pairs.n_builds)}
+            "neighbour_builds": int(state.pairs.n_builds), **lists.info()}
     return SweepResult(
         rotation_deg=np.degrees(theta_mid), depth_m=depth, torque_Nm=tq,
         force_N=np.asarray(force, np.float64).reshape(-1, 3), work_J=work,
