@@ -451,8 +451,8 @@ class _WallLists:
     those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
     (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
-    the margin doubled. One capacity for the whole run (1.25 x the first list, grown when a
-    stretch needs more: one compile per growth).
+    the margin doubled. One capacity per wall for the whole run (1.25 x its first list, grown
+    when a stretch needs more: one compile per growth).
     """
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
@@ -466,7 +466,7 @@ class _WallLists:
         self.dtype = dtype
         self.period = np.array([bed.length, bed.width, 0.0])
         self.redone = 0
-        self.capacity = None
+        self.capacity = [None, None]  # floor, scoop
         self.sizes = []
         self._dist = jax.jit(_sh.swept_distance)
 
@@ -481,8 +481,8 @@ class _WallLists:
                                      jnp.asarray(lo, self.dtype), jnp.asarray(hi, self.dtype)))
         return x[:, 2] - self.radius, dist - self.radius  # floor, tool
 
-    def _padded(self, ids):
-        out = np.full(self.capacity, self.n, np.int32)
+    def _padded(self, ids, capacity):
+        out = np.full(capacity, self.n, np.int32)
         out[:ids.size] = ids
         return jnp.asarray(out)
 
@@ -493,14 +493,14 @@ class _WallLists:
         margin = self.margin if margin is None else margin
         gaps = self._gaps(pos, th0, th1)
         ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
-        need = max(i.size for i in ids)
-        if self.capacity is None or need > self.capacity:
-            self.capacity = int(math.ceil(1.25 * max(need, 8)))
+        for k, i in enumerate(ids):
+            if self.capacity[k] is None or i.size > self.capacity[k]:
+                self.capacity[k] = int(math.ceil(1.25 * max(i.size, 8)))
         self.sizes.append(ids[1].size)
         ref = jnp.asarray(pos, self.dtype)
-        return tuple(replace(w, candidates=self._padded(i), ref_pos=ref,
+        return tuple(replace(w, candidates=self._padded(i, c), ref_pos=ref,
                              slack=jnp.asarray(g, self.dtype))
-                     for w, i, g in zip(walls, ids, gaps))
+                     for w, i, g, c in zip(walls, ids, gaps, self.capacity))
 
     def simulate(self, state, params, cfg, walls, n_steps, th0, th1):
         """``dem.simulate`` over one stretch with the lists, redone while they were too short."""
@@ -518,7 +518,8 @@ class _WallLists:
     def info(self) -> dict:
         if not self.enabled:
             return {"wall_list_margin_m": None}
-        return {"wall_list_margin_m": self.margin, "wall_list_capacity": self.capacity,
+        return {"wall_list_margin_m": self.margin, "wall_list_capacity": self.capacity[1],
+                "floor_list_capacity": self.capacity[0],
                 "wall_list_mean": float(np.mean(self.sizes)) if self.sizes else 0.0,
                 "wall_lists_redone": self.redone}
 
