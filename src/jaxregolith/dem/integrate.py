@@ -44,7 +44,6 @@ from jaxregolith.dem.contact import (
     hertz_energy,
     jkr_scale,
     safe_norm,
-    safe_sqrt,
 )
 from jaxregolith.dem.materials import DEMParams, effective_moduli, pair_material
 from jaxregolith.dem.state import OK, DEMState, Particles, mass_and_inertia
