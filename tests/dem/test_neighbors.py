@@ -97,3 +97,20 @@ def test_history_follows_pair_across_rebuild():
 def test_too_small_periodic_box_raises():
     with pytest.raises(ValueError, match="periodic box side x"):
         neighbors.cell_grid(Box((0, 0, 0), (0.005, 0.02, 0.02), (True, True, False)), CUT)
+
+
+@pytest.mark.parametrize("shape,block", [((7, 84), 6), ((5, 14), 1), ((3, 30), 30), ((4, 10), 3)])
+def test_row_cumsum_equals_numpy(shape, block):
+    x = np.random.default_rng(1).integers(0, 2, shape).astype(np.int32)
+    got = np.asarray(neighbors._row_cumsum(jnp.asarray(x), block))
+    np.testing.assert_array_equal(got, np.cumsum(x, axis=1))
+
+
+def test_compact_equals_nonzero():
+    mask = np.random.default_rng(2).random((50, 14 * 4)) < 0.1
+    rows, flat, needed = neighbors._compact(jnp.asarray(mask), 400, 4)
+    r_ref, c_ref = np.nonzero(mask)
+    k = int(needed)
+    assert k == r_ref.size
+    np.testing.assert_array_equal(np.asarray(rows)[:k], r_ref)
+    np.testing.assert_array_equal(np.asarray(flat)[:k], r_ref * mask.shape[1] + c_ref)

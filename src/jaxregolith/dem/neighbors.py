@@ -140,16 +140,39 @@ def count_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     return jnp.sum(mask, dtype=jnp.int32), occ
 
 
-def _compact(mask, capacity: int):
+def _row_cumsum(x, block: int):
+    """Inclusive running sum along axis 1 of an int32 [N, B * block] array.
+
+    Unrolled in two levels (within each block of ``block`` columns, then over the block
+    totals): XLA's CPU ``cumsum`` is a reduce-window whose cost grows with the row length
+    (2.3 ms vs 0.8 ms for this at [10000, 84], the pair list's candidate rows).
+    """
+    n, c = x.shape
+    if block < 1 or c % block:
+        return jnp.cumsum(x, axis=1, dtype=jnp.int32)
+    y = x.reshape(n, c // block, block)
+    cols = [y[:, :, 0]]
+    for k in range(1, block):
+        cols.append(cols[-1] + y[:, :, k])
+    within = jnp.stack(cols, -1)  # inclusive within each block
+    tot = within[:, :, -1]
+    offs = [jnp.zeros_like(tot[:, 0])]
+    for k in range(1, c // block):
+        offs.append(offs[-1] + tot[:, k - 1])
+    return (within + jnp.stack(offs, -1)[:, :, None]).reshape(n, c)
+
+
+def _compact(mask, capacity: int, block: int = 0):
     """Row-major positions of the first ``capacity`` True entries of ``mask`` [N, C].
 
     Returns (row [capacity], flat index row * C + col [capacity], number of True entries).
     Equivalent to ``jnp.nonzero(mask, size=capacity)`` but without its scatter over all N C
     entries (~5x faster at N C = 2.4e6): slot k finds its row by a binary search on the row
-    counts and its column by a binary search on that row's running count.
+    counts and its column by a binary search on that row's running count. ``block`` (a divisor
+    of C, e.g. the cell capacity) selects the unrolled running count (:func:`_row_cumsum`).
     """
     n, c = mask.shape
-    within = jnp.cumsum(mask, axis=1, dtype=jnp.int32)  # inclusive running count per row
+    within = _row_cumsum(mask.astype(jnp.int32), block)  # inclusive running count per row
     cum = jnp.cumsum(within[:, -1], dtype=jnp.int32)  # inclusive row ends
     k = jnp.arange(capacity, dtype=jnp.int32)
     r = jnp.minimum(jnp.searchsorted(cum, k, side="right").astype(jnp.int32), n - 1)
@@ -169,7 +192,7 @@ def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, c
     """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy."""
     n = pos.shape[0]
     mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
-    rows, flat_idx, needed = _compact(mask, capacity)
+    rows, flat_idx, needed = _compact(mask, capacity, cell_capacity)
     keep = jnp.arange(capacity, dtype=jnp.int32) < needed
     other = cand.reshape(-1)[flat_idx]
     i = jnp.where(keep, jnp.minimum(rows, other), jnp.int32(n))
