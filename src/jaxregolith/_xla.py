@@ -1,15 +1,22 @@
 """XLA compile options for the DEM's hot loops, and a ``jit`` that applies them.
 
-On the CPU backend, XLA (jaxlib 0.10) hands large elementwise fusions to its YNNPACK library
-emitter by default. For the DEM's per-pair arithmetic (gathers, a few hundred flops per pair,
-one scatter) that is slower than XLA's own loop emitter: on the 2-core benchmark bed
-(``benchmarks/dem_throughput.py``, 10,000 spheres, float32) a step takes 2.5 ms with
-``xla_cpu_experimental_ynn_fusion_type = ""`` (library fusions off) against 3.4 ms with the
-default (5.5 -> 4.3 ms in float64). The option is set per compilation (``compiler_options``),
-never through the process-wide ``XLA_FLAGS``, so nothing else a user runs is affected.
+On the CPU backend two of XLA's (jaxlib 0.10) defaults are slow for the DEM's per-pair
+arithmetic (gathers, a few hundred flops per pair, one scatter), so they are switched off:
 
-* :func:`compiler_options` is ``None`` on other backends, when the installed XLA does not know
-  the option (probed once), or when ``JAXREGOLITH_XLA_DEFAULTS=1`` asks for XLA's defaults.
+* ``xla_cpu_experimental_ynn_fusion_type = ""``: XLA hands large elementwise fusions to its
+  YNNPACK library emitter by default; on the 2-core benchmark bed
+  (``benchmarks/dem_throughput.py``, 10,000 spheres, float32) a step took 2.5 ms with the
+  library fusions off against 3.4 ms with them (5.5 -> 4.3 ms in float64).
+* ``xla_cpu_use_fusion_emitters = False``: XLA's newer MLIR fusion emitters; with its classic
+  loop emitter a float32 step is 11-12% faster (median 3.41 -> 3.03 ms over 9 runs of 200
+  steps in one process, another 2-core Xeon; float64 unchanged, 5.13 ms either way).
+
+The options are set per compilation (``compiler_options``), never through the process-wide
+``XLA_FLAGS``, so nothing else a user runs is affected.
+
+* :func:`compiler_options` is ``None`` on other backends or when ``JAXREGOLITH_XLA_DEFAULTS=1``
+  asks for XLA's defaults; options the installed XLA does not know are left out (each is
+  probed once).
 * :func:`jit` is ``jax.jit`` with those options, built on first use (the backend is only known
   then). Use ``jax.jit(f, compiler_options=jaxregolith.dem.compiler_options())`` for your own
   jitted functions around the engine (e.g. a gradient of a rollout).
@@ -25,7 +32,7 @@ import jax
 __all__ = ["compiler_options", "jit", "CPU_OPTIONS"]
 
 #: Options applied on the CPU backend.
-CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False}
 
 
 @functools.cache
@@ -35,11 +42,14 @@ def compiler_options() -> dict | None:
         return None
     if jax.default_backend() != "cpu":
         return None
-    try:
-        jax.jit(lambda x: x + 1.0, compiler_options=dict(CPU_OPTIONS)).lower(1.0).compile()
-    except Exception:  # an XLA without the option: keep its defaults
-        return None
-    return dict(CPU_OPTIONS)
+    known = {}
+    for key, value in CPU_OPTIONS.items():
+        try:
+            jax.jit(lambda x: x + 1.0, compiler_options={key: value}).lower(1.0).compile()
+        except Exception:  # an XLA without this option: keep its default
+            continue
+        known[key] = value
+    return known or None
 
 
 class _LazyJit:
