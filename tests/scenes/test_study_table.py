@@ -1,5 +1,5 @@
-"""The study's bookkeeping (case loop, resume by summary, results table, Figure 7 plot), with the
-DEM sweep replaced by a stub that writes what ``run_one`` writes."""
+"""The study's bookkeeping (case loop, resume by summary, results table, Figure 7 plot, worker
+processes), with the DEM sweep replaced by a stand-in that writes what ``run_one`` writes."""
 
 import csv
 import json
@@ -45,3 +45,55 @@ def test_study_writes_table_and_plot(tmp_path, monkeypatch):
                             scale="tiny", progress=False)
     assert len(calls) == 8 and len(rows2) == 8
     assert math.isclose(rows2[-1]["sampled_mass_kg"], 0.025)
+
+
+def test_cpu_sets_are_disjoint_and_cover_the_cpus():
+    import os
+
+    cpus = set(os.sched_getaffinity(0))
+    for jobs in (1, 2, 64):
+        sets = study.cpu_sets(jobs)
+        assert len(sets) == min(jobs, len(cpus)) and all(sets)
+        assert set().union(*sets) == cpus and sum(len(s) for s in sets) == len(cpus)
+
+
+def test_study_rejects_a_bad_job_count(tmp_path):
+    import pytest
+
+    with pytest.raises(ValueError, match="jobs"):
+        study.run_study(tmp_path, (30.0,), (1524.0,), ("earth",), scale="tiny", jobs=0)
+
+
+def pinned_stand_in(entry, rho, g, scale, case, **kw):
+    """A module-level stand-in for run_one (worker processes import it); records its CPUs."""
+    import os
+
+    case.mkdir(parents=True, exist_ok=True)
+    th = np.linspace(-entry + 0.5, entry - 0.5, 10)
+    tq = rho * 1e-4 * np.cos(np.radians(th)) * (1.0 if g == "earth" else 0.2)
+    write_torque_csv(case / "torque.csv", {"rotation_deg": th, "torque_Nm": tq,
+                                           "resistance_N": 5 * tq},
+                     {"entry_angle_deg": entry, "gravity_m_s2": 9.8})
+    s = {"peak_torque_Nm": float(tq.max()), "peak_resistance_N": float(5 * tq.max()),
+         "work_J": 0.1, "sampled_mass_kg": 1e-3 * entry, "particles": 10,
+         "simulated_particles": 8, "steps": 100, "wall_s": 1.0, "complete": True,
+         "cpus": sorted(os.sched_getaffinity(0)), "pid": os.getpid(), "progress": kw["progress"]}
+    (case / "summary.json").write_text(json.dumps(s))
+    return s
+
+
+def test_study_workers_are_pinned_and_rows_keep_their_order(tmp_path):
+    import os
+
+    rows = study.run_study(tmp_path, (30.0, 50.0), (1524.0,), ("earth", "moon"), scale="tiny",
+                           progress=False, jobs=2, runner=pinned_stand_in)
+    assert [(r["gravity"], r["digging_angle_deg"]) for r in rows] == [
+        ("earth", 30.0), ("earth", 50.0), ("moon", 30.0), ("moon", 50.0)]
+    assert [r["peak_torque_Nm"] > 0.1 for r in rows] == [True, True, False, False]
+    sets = [sorted(c) for c in study.cpu_sets(2)]
+    for r in ("earth_30deg_1524", "earth_50deg_1524", "moon_30deg_1524", "moon_50deg_1524"):
+        s = json.loads((tmp_path / r / "summary.json").read_text())
+        assert s["cpus"] in sets and s["progress"] is False
+        if len(sets) > 1:  # a one-CPU machine runs the cases in this process
+            assert s["pid"] != os.getpid()
+    assert (tmp_path / "results.csv").is_file() and (tmp_path / "study.png").is_file()

@@ -90,6 +90,10 @@ def register(dem_subparsers) -> None:
     s.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS")
     s.add_argument("--out", required=True, metavar="DIR")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run the cases in N worker processes, each pinned to its own CPU(s) "
+                        "(default 1; N = the number of cores runs about N cases in the time "
+                        "of one, as XLA's threads do little for scenes of this size)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_study)
 
@@ -253,6 +257,6 @@ def _study(args) -> int:
     args.no_cull = False
     rows = run_study(args.out, angles, dens, gravities, scale=args.scale, method=args.method,
                      cull_margin_d=_margin_arg(args), seed=args.seed,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, jobs=args.jobs)
     print(f"{len(rows)} cases -> {Path(args.out) / 'results.csv'}")
     return 0
