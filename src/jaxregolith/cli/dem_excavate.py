@@ -23,6 +23,7 @@ on one bed (sized for the largest angle, poured once: the paper's constant packi
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import sys
@@ -131,6 +132,7 @@ def run_one(entry_angle_deg, bulk_density, gravity, scale, out, *, method="paper
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    _git_commit()  # the commit this process's code came from, before the checkout can move
     kw = {} if cull_margin_d == "default" else {"cull_margin_d": cull_margin_d}
     scene = ex.make_scene(entry_angle_deg, bulk_density, gravity, scale, method=method, seed=seed,
                           bed_entry_angle_deg=bed_entry_angle_deg, **kw)
@@ -173,8 +175,10 @@ def _json_default(o):
     return str(o)
 
 
+@functools.cache
 def _git_commit() -> str:
-    """The source checkout's commit (``unknown`` outside a git checkout)."""
+    """The source checkout's commit (``unknown`` outside a git checkout), read once per process
+    (``run_one`` reads it at its start: the checkout may move on during a long run)."""
     import subprocess
 
     try:
