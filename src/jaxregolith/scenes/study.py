@@ -72,7 +72,6 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
     """
     import numpy as np
 
-    from jaxregolith.cli.dem_excavate import run_one
     from jaxregolith.io.torque_csv import read_torque_csv
     from jaxregolith.params import resolve_gravity
     from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D
@@ -106,18 +105,23 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
                   snapshots=False)
         return (a / 2.0, rho, g, scale, case, kw)
 
+    def bed_scene(g, a, rho):  # the scene run_one makes for this case (it names the bed)
+        from jaxregolith.scenes.excavation import make_scene
+
+        return make_scene(a / 2.0, rho, g, scale, method=method, seed=seed,
+                          cull_margin_d=margin, bed_entry_angle_deg=bed_alpha)
+
     summaries = {case: done(case) for *_, case in cases}
     pending = [c for c in cases if summaries[c[3]] is None]
     sets = cpu_sets(jobs)
     if len(sets) > 1 and len(pending) > 1:
-        summaries.update(_run_parallel(out, pending, sets, case_args, scale, method, seed,
-                                       bed_alpha, progress, runner))
+        summaries.update(_run_parallel(out, pending, sets, case_args, bed_scene, progress,
+                                       runner))
     rows = []
     for g, a, rho, case in cases:
         summary = summaries[case]
         if summary is None:
-            entry, rho_, g_, scale_, case_, kw = case_args(g, a, rho, case, progress)
-            summary = (runner or run_one)(entry, rho_, g_, scale_, case_, **kw)
+            summary = _run_case((runner, case_args(g, a, rho, case, progress)))
         curve = read_torque_csv(case / "torque.csv")
         rows.append({
             "digging_angle_deg": a, "entry_angle_deg": a / 2.0,
@@ -149,22 +153,20 @@ def _write(out, rows, scale, method):
     (out / "results.json").write_text(json.dumps(rows, indent=1))
 
 
-def _run_parallel(out, pending, sets, case_args, scale, method, seed, bed_alpha, progress,
-                  runner):
+def _run_parallel(out, pending, sets, case_args, bed_scene, progress, runner):
     """Pour the beds the pending cases need (here), then run the cases in pinned workers."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from jaxregolith.scenes import excavation as ex
+    if runner is None:  # the real sweep: one pour per distinct bed before the workers read it
+        from jaxregolith.scenes.excavation import prepare_bed
 
-    beds = {}
-    for g, a, rho, _ in pending:
-        scene = ex.make_scene(a / 2.0, rho, g, scale, method=method, seed=seed,
-                              bed_entry_angle_deg=bed_alpha)
-        beds.setdefault(scene.bed_key(), scene)
-    for scene in beds.values() if runner is None else ():
-        # one pour per distinct bed, before the workers read the cache
-        ex.prepare_bed(scene, cache_dir=out / "beds", progress=progress)
+        beds = {}
+        for g, a, rho, _ in pending:
+            scene = bed_scene(g, a, rho)
+            beds.setdefault(scene.bed_key(), scene)
+        for scene in beds.values():
+            prepare_bed(scene, cache_dir=out / "beds", progress=progress)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     workers = min(len(sets), len(pending))
