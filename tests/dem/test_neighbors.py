@@ -114,3 +114,33 @@ def test_compact_equals_nonzero():
     assert k == r_ref.size
     np.testing.assert_array_equal(np.asarray(rows)[:k], r_ref)
     np.testing.assert_array_equal(np.asarray(flat)[:k], r_ref * mask.shape[1] + c_ref)
+
+
+@pytest.mark.parametrize("n", [300, 46_339, 100_000])
+@pytest.mark.parametrize("two_key", [False, True])
+def test_pair_sort_and_search_equal_numpy(n, two_key, monkeypatch):
+    """The pair sort and the history search, on one integer key (int32 up to N = 46,339, int64
+    beyond with x64) and on the two-key fallback, against numpy's lexsort/searchsorted."""
+    if two_key:
+        monkeypatch.setattr(neighbors, "_key_dtype", lambda n: None)
+    else:
+        assert neighbors._key_dtype(n) == (jnp.int32 if n <= 46_339 else jnp.int64)
+    rng = np.random.default_rng(n)
+    p = 2000
+    a = rng.integers(0, n, p)
+    b = rng.integers(0, n, p)
+    i, j = np.minimum(a, b).astype(np.int32), np.maximum(a, b).astype(np.int32)
+    i[-50:] = j[-50:] = n  # padding
+    i[:20] = n - 1  # large indices, where an overflowing key would wrap
+    j[:20] = n - 1 - np.arange(20) % 3
+    si, sj = neighbors._sort_pairs(jnp.asarray(i), jnp.asarray(j), n)
+    order = np.lexsort((j, i))
+    np.testing.assert_array_equal(np.asarray(si), i[order])
+    np.testing.assert_array_equal(np.asarray(sj), j[order])
+    # lower bound of queries (some present, some absent) in the sorted list
+    qi = np.concatenate([i[:300], rng.integers(0, n, 300)]).astype(np.int32)
+    qj = np.concatenate([j[:300], rng.integers(0, n, 300)]).astype(np.int32)
+    got = neighbors._lex_lower_bound(si, sj, jnp.asarray(qi), jnp.asarray(qj), n)
+    keys = i[order].astype(np.int64) * (n + 1) + j[order]
+    want = np.searchsorted(keys, qi.astype(np.int64) * (n + 1) + qj, side="left")
+    np.testing.assert_array_equal(np.asarray(got), want)

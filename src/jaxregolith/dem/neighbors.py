@@ -14,12 +14,15 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   sorted by (i, j); padding i = j = N.
 * Skin criterion: rebuild when any particle moved more than skin/2 since the last build
   (:func:`needs_rebuild`), which keeps every pair closer than the cut-off in the list.
+* Pairs are sorted, and the history looked up, on one integer key i (N + 1) + j where it fits
+  (XLA CPU sorts a single key array far faster than a two-key ``lexsort``).
 * History follows its pair: :func:`remap_history` finds each new pair's old slot by a
-  lexicographic binary search on the old (sorted) list.
+  binary search on the old (sorted) list.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import replace
@@ -84,6 +87,28 @@ def cell_occupancy(pos, box: Box, list_cutoff: float):
     return jnp.max(counts)
 
 
+@functools.lru_cache(maxsize=32)
+def _neighbour_cells(dims: tuple, periodic: tuple) -> np.ndarray:
+    """Static table [n_cells, 14] of each cell's half-stencil cells (``n_cells``: none there).
+
+    Built once per grid in numpy and embedded as a constant: computing the neighbour cell ids
+    from the particles' cell coordinates inside the build let XLA fuse that arithmetic into the
+    [N, 14, C] candidate gather and its consumers and redo it for every slot (the table alone
+    made the build 1.5x faster on the benchmark bed).
+    """
+    n_cells = math.prod(dims)
+    cc = np.stack(np.meshgrid(*[np.arange(d) for d in dims], indexing="ij"), -1).reshape(-1, 3)
+    nc = cc[:, None, :] + _OFFSETS[None, :, :]
+    ok = np.ones(nc.shape[:2], bool)
+    for k in range(3):
+        if periodic[k]:
+            nc[..., k] %= dims[k]
+        else:
+            ok &= (nc[..., k] >= 0) & (nc[..., k] < dims[k])
+    ids = (nc[..., 0] * dims[1] + nc[..., 1]) * dims[2] + nc[..., 2]
+    return np.where(ok, ids, n_cells).astype(np.int32)
+
+
 def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     """Candidate mask [N, 14 C], candidate indices and the largest cell occupancy.
 
@@ -93,34 +118,20 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     n = pos.shape[0]
     dims = cell_grid(box, list_cutoff)
     n_cells = math.prod(dims)
-    c = _cell_coords(pos, box, dims)
-    cid = _cell_id(c, dims)
+    cid = _cell_id(_cell_coords(pos, box, dims), dims)
     order = jnp.argsort(cid).astype(jnp.int32)
     sorted_cid = cid[order]
-    cells = jnp.arange(n_cells, dtype=jnp.int32)
+    cells = jnp.arange(n_cells + 1, dtype=jnp.int32)  # + one empty cell (index n_cells)
     start = jnp.searchsorted(sorted_cid, cells, side="left").astype(jnp.int32)
     stop = jnp.searchsorted(sorted_cid, cells, side="right").astype(jnp.int32)
     count = stop - start
     slot = start[:, None] + jnp.arange(cell_capacity, dtype=jnp.int32)[None, :]
     members = jnp.where(
         slot < stop[:, None], order[jnp.minimum(slot, n - 1)], jnp.int32(n)
-    )  # [n_cells, C]
+    )  # [n_cells + 1, C]
 
-    # neighbour cells of every particle's cell
-    nc = c[:, None, :] + jnp.asarray(_OFFSETS)[None, :, :]  # [N, 14, 3]
-    ok = jnp.ones(nc.shape[:2], bool)
-    cols = []
-    for k in range(3):
-        ck = nc[..., k]
-        if box.periodic[k]:
-            # offsets are -1, 0, 1: one wrap each way (XLA's CPU integer remainder is slow)
-            ck = jnp.where(ck < 0, ck + dims[k], jnp.where(ck >= dims[k], ck - dims[k], ck))
-        else:
-            ok = ok & (ck >= 0) & (ck < dims[k])
-            ck = jnp.clip(ck, 0, dims[k] - 1)
-        cols.append(ck)
-    ncid = _cell_id(jnp.stack(cols, -1), dims)  # [N, 14]
-    cand = jnp.where(ok[..., None], members[ncid], jnp.int32(n))  # [N, 14, C]
+    ncid = jnp.asarray(_neighbour_cells(dims, tuple(box.periodic)))[cid]  # [N, 14]
+    cand = members[ncid]  # [N, 14, C]
     ii = jnp.arange(n, dtype=jnp.int32)[:, None]
     own = jnp.arange(_OFFSETS.shape[0]) == 0
     cand = jnp.where(own[None, :, None] & (cand <= ii[:, :, None]), jnp.int32(n), cand)
@@ -188,6 +199,31 @@ def _compact(mask, capacity: int, block: int = 0):
     return r, r * c + lo, cum[-1]
 
 
+def _key_dtype(n: int):
+    """Integer dtype that holds the pair key i (n + 1) + j for i, j <= n, or None."""
+    if (n + 1) ** 2 <= np.iinfo(np.int32).max:
+        return jnp.int32
+    if jax.config.jax_enable_x64:
+        return jnp.int64
+    return None
+
+
+def _sort_pairs(i, j, n: int):
+    """(i, j) sorted lexicographically.
+
+    By one integer key i (n + 1) + j where it fits (int32 up to N = 46,339, int64 with x64):
+    XLA CPU sorts a single key array with no comparator calls, 0.55 ms against 3.5 ms for
+    ``lexsort`` at 25k pairs (and the build with it 1.6x faster). Otherwise a two-key sort.
+    """
+    kd = _key_dtype(n)
+    if kd is None:
+        return tuple(jax.lax.sort((i, j), num_keys=2))
+    m = jnp.asarray(n + 1, kd)
+    key = jnp.sort(i.astype(kd) * m + j.astype(kd))
+    si = key // m
+    return si.astype(jnp.int32), (key - si * m).astype(jnp.int32)
+
+
 def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int):
     """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy."""
     n = pos.shape[0]
@@ -197,21 +233,29 @@ def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, c
     other = cand.reshape(-1)[flat_idx]
     i = jnp.where(keep, jnp.minimum(rows, other), jnp.int32(n))
     j = jnp.where(keep, jnp.maximum(rows, other), jnp.int32(n))
-    perm = jnp.lexsort((j, i))
-    return i[perm], j[perm], needed, occ
+    i, j = _sort_pairs(i, j, n)
+    return i, j, needed, occ
 
 
-def _lex_lower_bound(oi, oj, qi, qj):
+def _lex_lower_bound(oi, oj, qi, qj, n: int):
     """Index of the first (oi, oj) >= (qi, qj) in a lexicographically sorted list."""
     p = oi.shape[0]
+    kd = _key_dtype(n)
+    if kd is not None:  # one comparison per level, on the pair keys
+        m = jnp.asarray(n + 1, kd)
+        okey = oi.astype(kd) * m + oj.astype(kd)
+        qkey = qi.astype(kd) * m + qj.astype(kd)
     lo = jnp.zeros(qi.shape, jnp.int32)
     hi = jnp.full(qi.shape, p, jnp.int32)
     for _ in range(max(1, int(math.ceil(math.log2(p + 1))))):
         go = lo < hi
         mid = (lo + hi) // 2
-        m = jnp.minimum(mid, p - 1)
-        mi, mj = oi[m], oj[m]
-        less = (mi < qi) | ((mi == qi) & (mj < qj))
+        mc = jnp.minimum(mid, p - 1)
+        if kd is not None:
+            less = okey[mc] < qkey
+        else:
+            mi, mj = oi[mc], oj[mc]
+            less = (mi < qi) | ((mi == qi) & (mj < qj))
         lo = jnp.where(go & less, mid + 1, lo)
         hi = jnp.where(go & ~less, mid, hi)
     return lo
@@ -221,7 +265,7 @@ def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int) -> tuple:
     """Move per-pair history arrays [3, P_old] from an old sorted list to a new one [3, P_new]
     (zeros for pairs that are new)."""
     p_old = old_i.shape[0]
-    idx = _lex_lower_bound(old_i, old_j, new_i, new_j)
+    idx = _lex_lower_bound(old_i, old_j, new_i, new_j, n)
     idx_c = jnp.minimum(idx, p_old - 1)
     found = (idx < p_old) & (old_i[idx_c] == new_i) & (old_j[idx_c] == new_j) & (new_i < n)
     return tuple(jnp.where(found, h[:, idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
