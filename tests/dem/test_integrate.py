@@ -106,6 +106,39 @@ def test_divergence_reported_with_step(reference_run):
     assert np.all(np.isfinite(np.asarray(held.particles.pos)))
 
 
+def test_divergence_mid_chunk_stops_the_rollout_and_recovers_the_last_finite_state(
+        reference_run):
+    """A particle far above the bed, falling ~1e202 m per step, hits the floor on its third step
+    and the Hertz force overflows: the rollout takes no step after that one (state held at it,
+    NaN outputs), and simulate hands back the state one step before, redone and finite."""
+    _, (state, params, cfg, walls) = reference_run
+    start = dem.simulate(state, params, cfg, walls, CHUNK, chunk=CHUNK).state
+    p = start.particles
+    far = start.replace(particles=p.__class__(**{
+        **p.__dict__,
+        "pos": p.pos.at[0, 2].set(5e202),
+        "vel": p.vel.at[0].set(jnp.asarray([0.0, 0.0, -2e202 / cfg.dt], p.vel.dtype)),
+    }))
+    s0 = int(far.step)
+    final, out = jax.jit(dem.rollout, static_argnums=(2, 4))(far, params, cfg, walls, CHUNK)
+    bad = int(final.bad_step)
+    assert bad > s0 + 1  # finite for at least one step first: the redo path is exercised
+    assert int(final.step) == bad  # no step after the bad one
+    k = bad - s0  # outputs of steps s0+1 .. s0+k-1 are finite, the later ones skipped (NaN)
+    assert np.all(np.isfinite(np.asarray(out.wall_force[: k - 1])))
+    assert np.all(np.isnan(np.asarray(out.wall_force[k:])))
+    assert np.all(np.asarray(out.n_contacts[k:]) == 0)
+    with pytest.raises(dem.DEMDivergenceError, match=f"non-finite at step {bad}") as info:
+        dem.simulate(far, params, cfg, walls, CHUNK, chunk=CHUNK)
+    held = info.value.state
+    assert info.value.step == bad and int(held.step) == bad - 1 and int(held.bad_step) == -1
+    for leaf in jax.tree_util.tree_leaves(held.particles):
+        assert np.all(np.isfinite(np.asarray(leaf, np.float64)))
+    direct, _ = jax.jit(dem.rollout, static_argnums=(2, 4))(far, params, cfg, walls, bad - 1 - s0)
+    np.testing.assert_array_equal(np.asarray(held.particles.pos), np.asarray(direct.particles.pos))
+    np.testing.assert_array_equal(np.asarray(held.particles.vel), np.asarray(direct.particles.vel))
+
+
 def test_timestep_beyond_bound_refused():
     params = uniform_params()
     t_r = dem.rayleigh_time(RADIUS, 2900.0, 1.35e7, 0.39)

@@ -14,9 +14,12 @@ Time step: Rayleigh time T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) of the sm
 :func:`suggest_timestep` returns 20% of T_R (EDEM's automatic choice); :func:`check_timestep`
 refuses dt > 40% of T_R (the top of the usual 10-40% range) with a ValueError.
 
-Errors are never carried on: a step whose result is not finite leaves the state at the last
-finite one and records the step in ``DEMState.bad_step``; :func:`simulate` raises
-:class:`DEMDivergenceError` naming that step. A neighbour-list overflow is recorded in the pair
+Errors are never carried on: a step whose result is not finite records its number in
+``DEMState.bad_step``, and :func:`rollout` takes no further step (the later steps of the scan are
+skipped by a ``lax.cond`` and their outputs are NaN); :func:`simulate` then redoes the chunk up
+to the step before, so that it holds the last finite state, and raises
+:class:`DEMDivergenceError` naming the step. (Holding the last finite state inside every step
+instead, by a select over the whole state, cost 7% of a float32 step on the benchmark bed.) A neighbour-list overflow is recorded in the pair
 list; :func:`simulate` reallocates and redoes the chunk.
 """
 
@@ -397,6 +400,9 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
 def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derived=None):
     """Advance one time step (pure; jit it or scan it). Returns (new state, StepOutput).
 
+    If the result is not finite, the returned state's ``bad_step`` is set to this step's number
+    (:func:`rollout` then stops stepping; :func:`simulate` recovers the last finite state).
+
     ``derived`` = (mass, inertia) may be passed to avoid recomputing it every step.
     """
     _TRACES["step"] += 1
@@ -439,9 +445,16 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
               & jnp.all(jnp.isfinite(w_new)) & jnp.all(jnp.isfinite(force))
               & jnp.all(jnp.isfinite(torque)))
     good = finite & (state.bad_step == OK)
-    held = jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, state)
     bad_step = jnp.where(good | (state.bad_step != OK), state.bad_step, state.step + 1)
-    return replace(held, bad_step=bad_step), out
+    return replace(new, bad_step=bad_step), out
+
+
+def _skipped_output(walls, dtype) -> StepOutput:
+    """The outputs of a step :func:`rollout` skipped after a non-finite one (NaN; 0 contacts)."""
+    w = len(walls)
+    nan = jnp.asarray(jnp.nan, dtype)
+    return StepOutput(jnp.full((w, 3), nan), jnp.full((w, 3), nan), jnp.int32(0), nan,
+                      jnp.full((w,), nan))
 
 
 def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls=(), *,
@@ -482,6 +495,10 @@ def rollout(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_s
             checkpoint_every: int | None = None):
     """``n_steps`` steps with ``lax.scan``; returns (final state, StepOutput stacked [n_steps]).
 
+    After a non-finite step (``bad_step`` != OK) the remaining steps are skipped: the final
+    state is that step's non-finite result and the skipped steps' outputs are NaN.
+    :func:`simulate` recovers the last finite state and raises.
+
     With ``checkpoint_every = k`` the scan is nested (n_steps/k chunks of k steps, each chunk
     wrapped in ``jax.checkpoint``), so reverse mode stores n_steps/k states plus one chunk's
     residuals: memory O(n/k + k), O(sqrt n) for k ~ sqrt n, at the cost of one extra forward.
@@ -491,7 +508,14 @@ def rollout(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_s
     derived = _derived(state.particles, params)
 
     def body(s, _):
-        return step(s, params, config, walls, derived)
+        # after a non-finite step nothing more is computed: the state stays the first
+        # non-finite one (bad_step names it) and the outputs are NaN
+        return jax.lax.cond(
+            s.bad_step == OK,
+            lambda s: step(s, params, config, walls, derived),
+            lambda s: (s, _skipped_output(walls, s.particles.pos.dtype)),
+            s,
+        )
 
     if checkpoint_every is None or checkpoint_every >= n_steps:
         return jax.lax.scan(body, state, None, length=n_steps)
@@ -586,12 +610,17 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
                 continue  # redo this chunk from its start state
             bad = int(new.bad_step)
             if bad != OK:
+                # redo the chunk up to the step before the bad one: the last finite state
+                last = state
+                m = bad - 1 - int(state.step)
+                if m > 0:
+                    last, _ = _rollout_jit(state, params, config, walls, n_steps=m)
                 raise DEMDivergenceError(
                     f"the state became non-finite at step {bad} (t = {bad * config.dt:g} s); "
                     f"the last finite state is kept. Reduce dt (now {config.dt:g} s) or check "
                     "the parameters and the initial overlaps",
                     step=bad,
-                    state=new,
+                    state=last,
                 )
             state = new
             done += k

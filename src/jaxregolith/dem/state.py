@@ -112,7 +112,8 @@ class DEMState:
       wall_rolling: tuple (one per wall) of [3, N, S] particle--wall EPSD springs [N m].
       step: int32 steps taken; time = step * dt.
       bad_step: int32, the first step whose result was not finite (:data:`OK` = -1 if none);
-        from then on the state is held at the last finite one.
+        a rollout takes no step after it (the state stays that step's result), and
+        :func:`~jaxregolith.dem.simulate` recovers the last finite state.
     """
 
     particles: Particles
