@@ -15,7 +15,7 @@ SIDE = 0.0105
 BOX = dem.Box((0, 0, 0), (SIDE, SIDE, 0.03), (True, True, False))
 
 
-def _scene(dtype=jnp.float64, rolling="cdt", skin=None, mobile=None, **kw):
+def _scene(dtype=jnp.float64, rolling="cdt", skin=None, mobile=None, pair_blocks=2, **kw):
     params = uniform_params(restitution=0.5, static_friction=0.5, rolling_friction=0.3,
                             gravity=(0.0, 0.0, -9.81), dtype=dtype)
     pos, rng = _lattice(3, 3, 3, SIDE / 3, RADIUS + 2e-4, 2e-4, seed=3, dtype=dtype)
@@ -25,7 +25,8 @@ def _scene(dtype=jnp.float64, rolling="cdt", skin=None, mobile=None, **kw):
     # skin pinned at 10% of d (the old default): at the lattice's 2e-4 m gaps the list then
     # starts non-empty, which the overflow tests need
     cfg = dem.make_config(1.5e-5, BOX, np.asarray(parts.radius, np.float64), params,
-                          rolling=rolling, skin=0.2 * RADIUS if skin is None else skin)
+                          rolling=rolling, skin=0.2 * RADIUS if skin is None else skin,
+                          pair_blocks=pair_blocks)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.init_state(parts, params, cfg, walls, **kw)
     return state, params, cfg, walls
@@ -53,7 +54,9 @@ def test_scene_has_contacts_and_rebuilds(reference_run):
 @pytest.mark.slow
 def test_too_small_capacity_gives_same_trajectory(reference_run):
     ref, _ = reference_run
-    state, params, cfg, walls = _scene(pair_capacity=3, cell_capacity=1)
+    # 2 slots (one per block) for the 4 pairs the start needs; a cell capacity of 1 (too small later)
+    state, params, cfg, walls = _scene(pair_capacity=2, cell_capacity=1)
+    assert state.pairs.blocks == 2
     assert bool(state.pairs.overflow)
     res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK, growth=2.0)
     assert res.reallocations >= 1
@@ -80,6 +83,20 @@ def test_history_follows_pairs_across_rebuilds(reference_run):
                                np.asarray(ref.state.particles.pos), rtol=0, atol=1e-13)
     np.testing.assert_allclose(np.asarray(res.state.particles.omega),
                                np.asarray(ref.state.particles.omega), rtol=1e-10, atol=1e-9)
+
+
+def test_pair_blocks_give_the_same_forces_and_trajectory(reference_run):
+    """The blocked force loop (2 blocks, this file's default) against one block: the same
+    forces to round-off at the start, and the same trajectory over 1200 steps."""
+    ref, (state2, params, cfg2, walls) = reference_run
+    state1, _, cfg1, _ = _scene(pair_blocks=1, **CAP)
+    assert state1.pairs.blocks == 1 and state2.pairs.blocks == 2
+    np.testing.assert_allclose(np.asarray(state1.particles.force),
+                               np.asarray(state2.particles.force), rtol=1e-12, atol=1e-18)
+    res = dem.simulate(state1, params, cfg1, walls, N_STEPS, chunk=CHUNK)
+    for a, b, scale in ((res.state.particles.pos, ref.state.particles.pos, SIDE),
+                        (res.state.particles.vel, ref.state.particles.vel, 0.3)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-8 * scale)
 
 
 def test_second_run_does_not_recompile(reference_run):

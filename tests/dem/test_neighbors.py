@@ -37,17 +37,37 @@ def _listed(pl, n):
     return {(int(a), int(b)) for a, b in zip(i, j) if a < n}
 
 
-def test_pair_list_equals_brute_force_periodic():
+@pytest.mark.parametrize("blocks", [1, 3])
+def test_pair_list_equals_brute_force_periodic(blocks):
     pos = _random()
-    mobile = jnp.ones(pos.shape[0], bool)
-    pl = neighbors.allocate(pos, mobile, BOX, CUT)
-    assert not bool(pl.overflow)
-    assert _listed(pl, pos.shape[0]) == _brute(pos, np.ones(pos.shape[0], bool), BOX, CUT)
-    # sorted by (i, j), i < j, padding at the end
+    n = pos.shape[0]
+    mobile = jnp.ones(n, bool)
+    pl = neighbors.allocate(pos, mobile, BOX, CUT, blocks=blocks)
+    assert not bool(pl.overflow) and pl.blocks == blocks and pl.capacity % blocks == 0
+    assert _listed(pl, n) == _brute(pos, np.ones(n, bool), BOX, CUT)
     i, j = np.asarray(pl.i), np.asarray(pl.j)
-    keys = list(zip(i, j))
-    assert keys == sorted(keys)
-    assert np.all((i < j) | (i == pos.shape[0]))
+    assert np.all((i < j) | (i == n))
+    # each block: sorted by (i, j), its share of the pairs (ceil(count / blocks), the last one
+    # the rest), padding at its end; the real pairs of all blocks in turn: sorted
+    pb = pl.capacity // blocks
+    count = int(np.sum(i < n))
+    q = -(-count // blocks)
+    real = []
+    for b in range(blocks):
+        keys = list(zip(i[b * pb:(b + 1) * pb], j[b * pb:(b + 1) * pb]))
+        assert keys == sorted(keys)
+        k = int(np.sum(i[b * pb:(b + 1) * pb] < n))
+        assert k == min(q, max(count - b * q, 0))
+        real += keys[:k]
+    assert real == sorted(real) and len(real) == count
+
+
+def test_capacity_rounded_up_to_blocks():
+    pos = _random()
+    pl = neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, capacity=5, blocks=4)
+    assert pl.capacity == 8 and bool(pl.overflow)
+    with pytest.raises(ValueError, match="blocks = 0 must be an integer >= 1"):
+        neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, blocks=0)
 
 
 def test_frozen_pairs_excluded():
@@ -70,18 +90,22 @@ def test_overflow_is_flagged_not_silent():
     assert bool(cells.overflow) and int(cells.cell_needed) > 1
 
 
-def test_history_follows_pair_across_rebuild():
+@pytest.mark.parametrize("old_blocks,new_blocks", [(1, 1), (3, 3), (1, 4), (4, 2)])
+def test_history_follows_pair_across_rebuild(old_blocks, new_blocks):
     pos = _random(seed=2)
     n = pos.shape[0]
     mobile = jnp.ones(n, bool)
-    pl = neighbors.allocate(pos, mobile, BOX, CUT)
+    pl = neighbors.allocate(pos, mobile, BOX, CUT, blocks=old_blocks)
     i, j = np.asarray(pl.i), np.asarray(pl.j)
     hist = np.where(i < n, i * 1000.0 + j, 0.0)
     tan = jnp.asarray(np.stack([hist, -hist, 2 * hist]))
     pl = pl.__class__(**{**pl.__dict__, "tangential": tan})
     moved = pos + 1e-4  # shifts the pair set a little (and wraps nothing important)
-    rebuild = jax.jit(neighbors.rebuild, static_argnums=(3, 4, 5, 6))
-    new = rebuild(pl, moved, mobile, BOX, CUT, pl.capacity + 7)
+    rebuild = jax.jit(neighbors.rebuild, static_argnums=(3, 4, 5, 6, 7))
+    cap = -(-(pl.capacity + 7) // new_blocks) * new_blocks
+    new = rebuild(pl, moved, mobile, BOX, CUT, cap, None, new_blocks)
+    assert new.blocks == new_blocks
+    assert _listed(new, n) == _brute(moved, np.ones(n, bool), BOX, CUT)
     ni, nj = np.asarray(new.i), np.asarray(new.j)
     t = np.asarray(new.tangential)
     old = set(zip(i[i < n].tolist(), j[i < n].tolist()))

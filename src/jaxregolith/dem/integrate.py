@@ -107,6 +107,8 @@ class DEMConfig:
         (2 R_max, plus the JKR range |delta_c| with cohesion).
       skin: neighbour-list skin [m]; pairs closer than cutoff + skin are listed.
       features: :class:`Features` (which laws are traced).
+      pair_blocks: how many blocks the pair list is laid out in, and the force loop run over
+        (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated).
     """
 
     dt: float
@@ -114,6 +116,7 @@ class DEMConfig:
     cutoff: float
     skin: float
     features: Features = field(default_factory=Features)
+    pair_blocks: int = 1
 
     def __post_init__(self):
         for name in ("dt", "cutoff", "skin"):
@@ -121,6 +124,8 @@ class DEMConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r} must be a positive finite number (SI units)")
             object.__setattr__(self, name, float(v))
+        if not (isinstance(self.pair_blocks, int) and 1 <= self.pair_blocks <= 64):
+            raise ValueError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [1, 64]")
         neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
 
     @property
@@ -128,8 +133,14 @@ class DEMConfig:
         return self.cutoff + self.skin
 
 
+#: Pair-list blocks on a CPU (make_config's default): the float32 step on the benchmark bed of
+#: 10k spheres was fastest with 2 to 4 blocks of ~6-13k pairs (their working set stays in cache).
+DEFAULT_PAIR_BLOCKS_CPU = 4
+
+
 def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
-                friction=True, damping=True, skin=None, check_dt=True) -> DEMConfig:
+                friction=True, damping=True, skin=None, check_dt=True,
+                pair_blocks=None) -> DEMConfig:
     """Build a :class:`DEMConfig` from concrete radii and parameters.
 
     The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
@@ -138,7 +149,9 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     11 / 6 / 3 rebuilds; the list shrinks 34k -> 27k pairs and fewer candidates per cell are
     tested, which outweighs the extra rebuilds; fast flows rebuild more often, pass ``skin``
     then). ``dt`` is checked against the Rayleigh bound
-    (:func:`check_timestep`) unless ``check_dt`` is False.
+    (:func:`check_timestep`) unless ``check_dt`` is False. ``pair_blocks``: the pair list's
+    blocks (:class:`DEMConfig`); default :data:`DEFAULT_PAIR_BLOCKS_CPU` on a CPU backend and 1
+    on an accelerator, where one large kernel is best.
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
                         cohesion=cohesion)
@@ -158,7 +171,10 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
         a0 = float(jkr_scale(r_star, float(e_star), gamma))
         cutoff += 1.01 * abs(JKR_D_CRIT) * a0**2 / r_star
     skin = 0.1 * r_max if skin is None else float(skin)
-    cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features)
+    if pair_blocks is None:
+        pair_blocks = DEFAULT_PAIR_BLOCKS_CPU if jax.default_backend() == "cpu" else 1
+    cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
+                    pair_blocks=pair_blocks)
     if check_dt:
         check_timestep(dt, params, radius)
     return cfg
@@ -283,46 +299,66 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     rolling_on = features.rolling != "none"
 
     # ---- particle--particle -----------------------------------------------------------------
-    i, j = pairs.i, pairs.j
-    valid = i < n
-    i_s = jnp.where(valid, i, 0)
-    j_s = jnp.where(valid, j, 0)
-    dx = box.displacement(pos_t[:, i_s], pos_t[:, j_s], axis=0)
-    dist = safe_norm(dx)
-    nrm = dx / jnp.where(dist > 0, dist, 1.0)
-    ri, rj = radius[i_s], radius[j_s]
-    delta = ri + rj - dist
-    mi, mj = mass[i_s], mass[j_s]
-    mob_i, mob_j = mobile[i_s], mobile[j_s]
-    m_star = jnp.where(mob_i & mob_j, mi * mj / (mi + mj), jnp.where(mob_i, mi, mj))
-    r_star = ri * rj / (ri + rj)
-    li = ri - 0.5 * delta
-    lj = rj - 0.5 * delta
-    wi, wj = omega_t[:, i_s], omega_t[:, j_s]
-    # omega_i x (li n) + omega_j x (lj n) = (li omega_i + lj omega_j) x n
-    v_rel = vel_t[:, i_s] - vel_t[:, j_s] + cross(li * wi + lj * wj, nrm)
-    if epsd:
-        ai, aj = mi * ri**2, mj * rj**2
-        inertia_r = 1.4 * ai * aj / (ai + aj)
-    else:
-        inertia_r = r_star
-    geom = ContactGeometry(nrm, delta, valid, v_rel, wi - wj, r_star, m_star, inertia_r)
+    def block_forces(i, j, xi, m_roll):
+        """[N, 6] force and torque sums of one block of pairs, its new histories and stats."""
+        valid = i < n
+        i_s = jnp.where(valid, i, 0)
+        j_s = jnp.where(valid, j, 0)
+        dx = box.displacement(pos_t[:, i_s], pos_t[:, j_s], axis=0)
+        dist = safe_norm(dx)
+        nrm = dx / jnp.where(dist > 0, dist, 1.0)
+        ri, rj = radius[i_s], radius[j_s]
+        delta = ri + rj - dist
+        mi, mj = mass[i_s], mass[j_s]
+        mob_i, mob_j = mobile[i_s], mobile[j_s]
+        m_star = jnp.where(mob_i & mob_j, mi * mj / (mi + mj), jnp.where(mob_i, mi, mj))
+        r_star = ri * rj / (ri + rj)
+        li = ri - 0.5 * delta
+        lj = rj - 0.5 * delta
+        wi, wj = omega_t[:, i_s], omega_t[:, j_s]
+        # omega_i x (li n) + omega_j x (lj n) = (li omega_i + lj omega_j) x n
+        v_rel = vel_t[:, i_s] - vel_t[:, j_s] + cross(li * wi + lj * wj, nrm)
+        if epsd:
+            ai, aj = mi * ri**2, mj * rj**2
+            inertia_r = 1.4 * ai * aj / (ai + aj)
+        else:
+            inertia_r = r_star
+        geom = ContactGeometry(nrm, delta, valid, v_rel, wi - wj, r_star, m_star, inertia_r)
+        res = contact_law(geom, mat, xi, m_roll, dt_hist, features)
+        f = res.force
+        if features.friction:
+            nxf = cross(nrm, f)
+            tau_i = li * nxf
+            tau_j = lj * nxf
+        else:
+            tau_i = tau_j = jnp.zeros_like(f)
+        if rolling_on:
+            tau_i = tau_i + res.torque_r
+            tau_j = tau_j - res.torque_r
+        summed = _pair_sum(f, tau_i, tau_j, i, j, n)
+        return (summed, res.tangential, res.rolling, jnp.sum(res.active, dtype=jnp.int32),
+                jnp.max(jnp.where(res.active, delta, 0.0)))
+
+    # Block by block (the list's layout, PairList.blocks): the blocks are independent, and on a
+    # CPU each block's working set stays in cache (measured: 2 or 4 blocks made the float32
+    # step ~12% faster on the benchmark bed, even on one core).
     mat = pair_material(params.particle, params.particle, params.pp)
-    res = contact_law(geom, mat, pairs.tangential, pairs.rolling, dt_hist, features)
-    f = res.force
-    if features.friction:
-        nxf = cross(nrm, f)
-        tau_i = li * nxf
-        tau_j = lj * nxf
-    else:
-        tau_i = tau_j = jnp.zeros_like(f)
-    if rolling_on:
-        tau_i = tau_i + res.torque_r
-        tau_j = tau_j - res.torque_r
-    summed = _pair_sum(f, tau_i, tau_j, i, j, n)
+    nb = pairs.blocks
+    pb = pairs.capacity // nb
+    blocks = [block_forces(pairs.i[b * pb:(b + 1) * pb], pairs.j[b * pb:(b + 1) * pb],
+                           pairs.tangential[:, b * pb:(b + 1) * pb],
+                           pairs.rolling[:, b * pb:(b + 1) * pb]) for b in range(nb)]
+    summed = blocks[0][0]
+    for blk in blocks[1:]:
+        summed = summed + blk[0]
     force, torque = summed[:, :3], summed[:, 3:]
-    n_contacts = jnp.sum(res.active, dtype=jnp.int32)
-    max_overlap = jnp.max(jnp.where(res.active, delta, 0.0))
+    if nb == 1:
+        new_tan, new_rol = blocks[0][1], blocks[0][2]
+    else:
+        new_tan = jnp.concatenate([blk[1] for blk in blocks], axis=1)
+        new_rol = jnp.concatenate([blk[2] for blk in blocks], axis=1)
+    n_contacts = sum(blk[3] for blk in blocks[1:]) + blocks[0][3]
+    max_overlap = jnp.max(jnp.stack([blk[4] for blk in blocks]))
 
     # ---- walls and bodies -------------------------------------------------------------------
     wall_f, wall_t, new_wt, new_wr, untested = [], [], [], [], []
@@ -394,7 +430,7 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
         wf = wt = jnp.zeros((0, 3), dtype)
         us = jnp.zeros((0,), dtype)
     out = StepOutput(wf, wt, n_contacts, max_overlap, us)
-    return force, torque, (res.tangential, res.rolling), (tuple(new_wt), tuple(new_wr)), out
+    return force, torque, (new_tan, new_rol), (tuple(new_wt), tuple(new_wr)), out
 
 
 def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derived=None):
@@ -465,7 +501,8 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
     ones are legal: :func:`simulate` grows them on overflow.
     """
     pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
-                               capacity=pair_capacity, cell_capacity=cell_capacity)
+                               capacity=pair_capacity, cell_capacity=cell_capacity,
+                               blocks=config.pair_blocks)
     n = particles.n
     dtype = particles.pos.dtype
     wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)

@@ -11,7 +11,10 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   stencil of 14 cells x ``cell_capacity``); the candidates are compacted by binary searches on
   running counts, not ``jnp.nonzero`` (whose scatter over all candidates dominated).
 * Pairs: i < j with |x_j - x_i| < cut-off + skin, excluding pairs of two frozen particles;
-  sorted by (i, j); padding i = j = N.
+  sorted by (i, j); padding i = j = N. With ``blocks`` > 1 the list is laid out as that many
+  equal sorted blocks, each with its share of the pairs and its padding (:func:`_block_layout`):
+  the force loop then runs block by block, which is faster on a CPU (the working set of a block
+  stays in cache).
 * Skin criterion: rebuild when any particle moved more than skin/2 since the last build
   (:func:`needs_rebuild`), which keeps every pair closer than the cut-off in the list.
 * Pairs are sorted, and the history looked up, on one integer key i (N + 1) + j where it fits
@@ -87,6 +90,9 @@ def cell_occupancy(pos, box: Box, list_cutoff: float):
     return jnp.max(counts)
 
 
+_CANDIDATE_ROW_BLOCKS = 2
+
+
 @functools.lru_cache(maxsize=32)
 def _neighbour_cells(dims: tuple, periodic: tuple) -> np.ndarray:
     """Static table [n_cells, 14] of each cell's half-stencil cells (``n_cells``: none there).
@@ -130,18 +136,28 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
         slot < stop[:, None], order[jnp.minimum(slot, n - 1)], jnp.int32(n)
     )  # [n_cells + 1, C]
 
-    ncid = jnp.asarray(_neighbour_cells(dims, tuple(box.periodic)))[cid]  # [N, 14]
-    cand = members[ncid]  # [N, 14, C]
-    ii = jnp.arange(n, dtype=jnp.int32)[:, None]
+    table = jnp.asarray(_neighbour_cells(dims, tuple(box.periodic)))
     own = jnp.arange(_OFFSETS.shape[0]) == 0
-    cand = jnp.where(own[None, :, None] & (cand <= ii[:, :, None]), jnp.int32(n), cand)
-    cand = cand.reshape(n, -1)  # [N, 14 C]
 
-    valid = cand < n
-    js = jnp.where(valid, cand, 0)
-    dx = box.displacement(pos[:, None, :], pos[js])
-    d2 = jnp.sum(dx * dx, axis=-1)
-    mask = valid & (d2 < list_cutoff**2) & (mobile[:, None] | mobile[js])
+    def rows(r0, r1):
+        """Candidates [r1 - r0, 14 C] of particles r0..r1-1 and their mask."""
+        cand = members[table[cid[r0:r1]]]  # [R, 14, C]
+        ii = jnp.arange(r0, r1, dtype=jnp.int32)[:, None, None]
+        cand = jnp.where(own[None, :, None] & (cand <= ii), jnp.int32(n), cand)
+        cand = cand.reshape(r1 - r0, -1)
+        valid = cand < n
+        js = jnp.where(valid, cand, 0)
+        dx = box.displacement(pos[r0:r1, None, :], pos[js])
+        d2 = jnp.sum(dx * dx, axis=-1)
+        return valid & (d2 < list_cutoff**2) & (mobile[r0:r1, None] | mobile[js]), cand
+
+    # in row blocks (independent, and each block's [R, 14 C] temporaries stay in cache: the
+    # build was 17% faster with two blocks on the benchmark bed)
+    nb = min(_CANDIDATE_ROW_BLOCKS, n)
+    cuts = [n * q // nb for q in range(nb + 1)]
+    parts = [rows(r0, r1) for r0, r1 in zip(cuts[:-1], cuts[1:])]
+    mask = jnp.concatenate([m for m, _ in parts]) if nb > 1 else parts[0][0]
+    cand = jnp.concatenate([c for _, c in parts]) if nb > 1 else parts[0][1]
     return mask, cand, jnp.max(count).astype(jnp.int32)
 
 
@@ -224,9 +240,38 @@ def _sort_pairs(i, j, n: int):
     return si.astype(jnp.int32), (key - si * m).astype(jnp.int32)
 
 
-def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int):
-    """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy."""
+def _block_layout(i, j, needed, blocks: int, n: int):
+    """Spread sorted pairs (real ones first) over ``blocks`` blocks of P / blocks slots each.
+
+    Block b holds the sorted pairs [b q, (b + 1) q), q = ceil(count / blocks), then padding, so
+    every block is sorted and the blocks follow each other in (i, j) order. Which pairs share a
+    block depends on the count only, not on the capacity: a run that reallocated sums the forces
+    in the same order as one that did not.
+    """
+    if blocks == 1:
+        return i, j
+    capacity = i.shape[0]
+    pb = capacity // blocks
+    cnt = jnp.minimum(needed, capacity)
+    q = (cnt + (blocks - 1)) // blocks
+    b = jnp.arange(blocks, dtype=jnp.int32)[:, None]
+    s = jnp.arange(pb, dtype=jnp.int32)[None, :]
+    src = b * q + s
+    ok = (s < q) & (src < cnt)
+    src = jnp.minimum(src, capacity - 1)
+    pad = jnp.int32(n)
+    return jnp.where(ok, i[src], pad).reshape(-1), jnp.where(ok, j[src], pad).reshape(-1)
+
+
+def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int,
+                blocks: int = 1):
+    """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy.
+
+    With ``blocks`` > 1 the list is laid out in that many sorted blocks (:func:`_block_layout`).
+    """
     n = pos.shape[0]
+    if capacity % blocks:
+        raise ValueError(f"pair capacity {capacity} must be a multiple of blocks = {blocks}")
     mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
     rows, flat_idx, needed = _compact(mask, capacity, cell_capacity)
     keep = jnp.arange(capacity, dtype=jnp.int32) < needed
@@ -234,20 +279,23 @@ def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, c
     i = jnp.where(keep, jnp.minimum(rows, other), jnp.int32(n))
     j = jnp.where(keep, jnp.maximum(rows, other), jnp.int32(n))
     i, j = _sort_pairs(i, j, n)
+    i, j = _block_layout(i, j, needed, blocks, n)
     return i, j, needed, occ
 
 
-def _lex_lower_bound(oi, oj, qi, qj, n: int):
-    """Index of the first (oi, oj) >= (qi, qj) in a lexicographically sorted list."""
+def _lex_lower_bound(oi, oj, qi, qj, n: int, lo=None, width: int | None = None):
+    """Index of the first (oi, oj) >= (qi, qj) in [lo, lo + width) of a list sorted there
+    (default: the whole list); lo + width if there is none."""
     p = oi.shape[0]
+    width = p if width is None else width
     kd = _key_dtype(n)
     if kd is not None:  # one comparison per level, on the pair keys
         m = jnp.asarray(n + 1, kd)
         okey = oi.astype(kd) * m + oj.astype(kd)
         qkey = qi.astype(kd) * m + qj.astype(kd)
-    lo = jnp.zeros(qi.shape, jnp.int32)
-    hi = jnp.full(qi.shape, p, jnp.int32)
-    for _ in range(max(1, int(math.ceil(math.log2(p + 1))))):
+    lo = jnp.zeros(qi.shape, jnp.int32) if lo is None else lo
+    hi = lo + width
+    for _ in range(max(1, int(math.ceil(math.log2(width + 1))))):
         go = lo < hi
         mid = (lo + hi) // 2
         mc = jnp.minimum(mid, p - 1)
@@ -261,24 +309,38 @@ def _lex_lower_bound(oi, oj, qi, qj, n: int):
     return lo
 
 
-def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int) -> tuple:
-    """Move per-pair history arrays [3, P_old] from an old sorted list to a new one [3, P_new]
-    (zeros for pairs that are new)."""
+def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int,
+                  old_blocks: int = 1) -> tuple:
+    """Move per-pair history arrays [3, P_old] from an old list (``old_blocks`` sorted blocks)
+    to a new one [3, P_new] (zeros for pairs that are new)."""
     p_old = old_i.shape[0]
-    idx = _lex_lower_bound(old_i, old_j, new_i, new_j, n)
+    pb = p_old // old_blocks
+    if old_blocks == 1:
+        lo = None
+    else:
+        # the block a pair would be in: the last one whose first pair is <= it (empty blocks,
+        # all padding, come last and compare greater)
+        starts = jnp.arange(old_blocks, dtype=jnp.int32) * pb
+        fi, fj = old_i[starts][1:], old_j[starts][1:]
+        le = (fi[None, :] < new_i[:, None]) | ((fi[None, :] == new_i[:, None])
+                                               & (fj[None, :] <= new_j[:, None]))
+        lo = jnp.sum(le, axis=1, dtype=jnp.int32) * pb
+    idx = _lex_lower_bound(old_i, old_j, new_i, new_j, n, lo, pb)
     idx_c = jnp.minimum(idx, p_old - 1)
     found = (idx < p_old) & (old_i[idx_c] == new_i) & (old_j[idx_c] == new_j) & (new_i < n)
     return tuple(jnp.where(found, h[:, idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
 
 
 def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
-            cell_capacity: int | None = None) -> PairList:
-    """Rebuild the list at ``pos`` (jittable; capacities default to the current ones)."""
+            cell_capacity: int | None = None, blocks: int | None = None) -> PairList:
+    """Rebuild the list at ``pos`` (jittable; capacities and blocks default to the current ones)."""
     n = pos.shape[0]
     capacity = pairs.capacity if capacity is None else capacity
     cell_capacity = pairs.cell_capacity if cell_capacity is None else cell_capacity
-    i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity)
-    tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n)
+    blocks = pairs.blocks if blocks is None else blocks
+    i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity, blocks)
+    tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n,
+                             pairs.blocks)
     return PairList(
         i=i,
         j=j,
@@ -289,6 +351,7 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
         cell_needed=jnp.maximum(pairs.cell_needed, occ),
         n_builds=pairs.n_builds + 1,
         cell_capacity=cell_capacity,
+        blocks=blocks,
     )
 
 
@@ -301,17 +364,19 @@ def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float):
 
 _count_jit = _xla.jit(count_pairs, static_argnums=(2, 3, 4))
 _occ_jit = _xla.jit(cell_occupancy, static_argnums=(1, 2))
-_rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6))
+_rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6, 7))
 
 
 def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
              capacity: int | None = None, cell_capacity: int | None = None,
-             growth: float = 1.25) -> PairList:
+             growth: float = 1.25, blocks: int | None = None) -> PairList:
     """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25).
-    A given capacity is used as is (a too-small one overflows at the first build and the driver
-    grows it).
+    A given capacity is used as is, rounded up to a multiple of ``blocks`` (a too-small one
+    overflows at the first build and the driver grows it). ``blocks``: how many blocks the
+    force loop splits the pairs into (default: ``old``'s, else 1; see
+    :func:`jaxregolith.dem.make_config`'s ``pair_blocks``).
     """
     pos = jnp.asarray(pos)
     n = pos.shape[0]
@@ -319,9 +384,14 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     if cell_capacity is None:
         occ = int(_occ_jit(pos, box, list_cutoff))
         cell_capacity = max(4, int(math.ceil(occ * growth)) + 1)
+    if blocks is None:
+        blocks = 1 if old is None else old.blocks
+    if not (isinstance(blocks, int) and blocks >= 1):
+        raise ValueError(f"blocks = {blocks!r} must be an integer >= 1")
     if capacity is None:
         cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity)
         capacity = max(16, int(math.ceil(int(cnt) * growth)))
+    capacity = -(-int(capacity) // blocks) * blocks
     if old is None:
         old = PairList(
             i=jnp.full((1,), n, jnp.int32),
@@ -333,8 +403,9 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
             cell_needed=jnp.int32(0),
             n_builds=jnp.int32(0),
             cell_capacity=cell_capacity,
+            blocks=1,
         )
     else:
         # a fresh allocation forgets the overflow counters of the old list
         old = replace(old, needed=jnp.int32(0), cell_needed=jnp.int32(0))
-    return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity)
+    return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity, blocks)

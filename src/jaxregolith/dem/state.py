@@ -66,8 +66,8 @@ class Particles:
 class PairList:
     """Compact half pair list with history; padding slots hold i = j = N.
 
-    Entries are sorted lexicographically by (i, j) with i < j, so histories can be found again
-    by binary search after a rebuild (:func:`jaxregolith.dem.neighbors.remap_history`).
+    Entries are sorted lexicographically by (i, j) with i < j (within each block), so histories
+    can be found again by binary search after a rebuild (:func:`jaxregolith.dem.neighbors.remap_history`).
 
     Attributes:
       i, j: [P] int32 particle indices (P: pair capacity).
@@ -78,6 +78,8 @@ class PairList:
       cell_needed: int32, the largest cell occupancy seen (> cell_capacity: overflow).
       n_builds: int32, number of builds so far.
       cell_capacity: static int, particles per cell.
+      blocks: static int, the list is laid out in this many equal blocks, each sorted by (i, j)
+        with its padding at its end, and the blocks in (i, j) order (1: one sorted list).
     """
 
     i: jax.Array
@@ -89,6 +91,7 @@ class PairList:
     cell_needed: jax.Array
     n_builds: jax.Array
     cell_capacity: int = field(default=8, metadata=dict(static=True))
+    blocks: int = field(default=1, metadata=dict(static=True))
 
     @property
     def capacity(self) -> int:
