@@ -70,6 +70,17 @@ def test_capacity_rounded_up_to_blocks():
         neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, blocks=0)
 
 
+def test_auto_blocks_follow_the_capacity():
+    assert [neighbors.auto_blocks(c) for c in (16, 3200, 9600, 12800, 19200, 25536, 10**6)] == \
+        [1, 1, 2, 2, 3, 4, 4]
+    pos = _random()
+    pl = neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, blocks="auto")
+    assert pl.blocks == 1  # a few hundred slots
+    pl = neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, blocks="auto",
+                            capacity=20_000)
+    assert pl.blocks == 3 and pl.capacity == 20_001
+
+
 def test_frozen_pairs_excluded():
     pos = _random(seed=1)
     n = pos.shape[0]

@@ -22,7 +22,9 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def scene():
-    return ex.make_scene(ENTRY, 1524.0, "earth", "tiny")
+    # a 4-diameter culling margin (the default, 5 d, leaves every particle of this small bed
+    # mobile, and the culled run would not differ from the full one)
+    return ex.make_scene(ENTRY, 1524.0, "earth", "tiny", cull_margin_d=4.0)
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +86,7 @@ def test_torque_sign_and_magnitude(culled, full, scene, bed):
 
 
 def test_culled_matches_full_within_stated_error(culled, full):
-    """Culling at the default margin (4 diameters) keeps the peak torque and the work over the
+    """Culling at a 4-diameter margin keeps the peak torque and the work over the
     sweep within a factor of two of the full simulation's on this tiny bed, and integrates
     fewer particles.
 

@@ -62,7 +62,8 @@ def register(dem_subparsers) -> None:
                         "compacted to the solid fraction")
     p.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS",
                    help="freeze particles farther than this many mean diameters from the swept "
-                        "volume (default: the benchmark's choice); 'off' with --no-cull")
+                        "volume (default: 5, chosen by benchmarks/excavation_culling.py); "
+                        "--no-cull simulates every particle")
     p.add_argument("--no-cull", action="store_true", help="simulate every particle")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--seed", type=int, default=0, help="random seed of the bed")
@@ -88,7 +89,8 @@ def register(dem_subparsers) -> None:
     s.add_argument("--digging-angles", default="30,50,70", metavar="DEG,...",
                    help="total sweeps 2 alpha in degrees (default 30,50,70)")
     s.add_argument("--bulk-densities", default="1314,1524,1787", metavar="KG_M3,...")
-    s.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS")
+    s.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS",
+                   help="culling margin in mean diameters (default: 5, as dem excavate)")
     s.add_argument("--out", required=True, metavar="DIR")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--jobs", type=int, default=1, metavar="N",

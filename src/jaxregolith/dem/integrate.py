@@ -108,7 +108,8 @@ class DEMConfig:
       skin: neighbour-list skin [m]; pairs closer than cutoff + skin are listed.
       features: :class:`Features` (which laws are traced).
       pair_blocks: how many blocks the pair list is laid out in, and the force loop run over
-        (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated).
+        (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated); 0: chosen
+        from the list's capacity when it is allocated (:func:`neighbors.auto_blocks`).
     """
 
     dt: float
@@ -124,18 +125,14 @@ class DEMConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r} must be a positive finite number (SI units)")
             object.__setattr__(self, name, float(v))
-        if not (isinstance(self.pair_blocks, int) and 1 <= self.pair_blocks <= 64):
-            raise ValueError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [1, 64]")
+        if not (isinstance(self.pair_blocks, int) and 0 <= self.pair_blocks <= 64):
+            raise ValueError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [0, 64] "
+                             "(0: automatic)")
         neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
 
     @property
     def list_cutoff(self) -> float:
         return self.cutoff + self.skin
-
-
-#: Pair-list blocks on a CPU (make_config's default): the float32 step on the benchmark bed of
-#: 10k spheres was fastest with 2 to 4 blocks of ~6-13k pairs (their working set stays in cache).
-DEFAULT_PAIR_BLOCKS_CPU = 4
 
 
 def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
@@ -150,8 +147,9 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     tested, which outweighs the extra rebuilds; fast flows rebuild more often, pass ``skin``
     then). ``dt`` is checked against the Rayleigh bound
     (:func:`check_timestep`) unless ``check_dt`` is False. ``pair_blocks``: the pair list's
-    blocks (:class:`DEMConfig`); default :data:`DEFAULT_PAIR_BLOCKS_CPU` on a CPU backend and 1
-    on an accelerator, where one large kernel is best.
+    blocks (:class:`DEMConfig`); default on a CPU backend 0, automatic (one block per
+    ~6,400 pair slots, at most 4: :func:`neighbors.auto_blocks`), and 1 on an accelerator,
+    where one large kernel is best.
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
                         cohesion=cohesion)
@@ -172,7 +170,7 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
         cutoff += 1.01 * abs(JKR_D_CRIT) * a0**2 / r_star
     skin = 0.1 * r_max if skin is None else float(skin)
     if pair_blocks is None:
-        pair_blocks = DEFAULT_PAIR_BLOCKS_CPU if jax.default_backend() == "cpu" else 1
+        pair_blocks = 0 if jax.default_backend() == "cpu" else 1
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
                     pair_blocks=pair_blocks)
     if check_dt:
@@ -502,7 +500,7 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
     """
     pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
                                capacity=pair_capacity, cell_capacity=cell_capacity,
-                               blocks=config.pair_blocks)
+                               blocks=config.pair_blocks or "auto")
     n = particles.n
     dtype = particles.pos.dtype
     wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)

@@ -367,6 +367,16 @@ _occ_jit = _xla.jit(cell_occupancy, static_argnums=(1, 2))
 _rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6, 7))
 
 
+def auto_blocks(capacity: int) -> int:
+    """Pair-list blocks for a CPU: one per ~6,400 slots, from 1 to 4.
+
+    Measured on the benchmark bed (25.5k slots, one core): 4 blocks made the float32 step 14%
+    and the float64 step 27% faster than 1 (2 blocks: 12%; 8 blocks: slower again); on a
+    1,000-sphere bed (1.4k slots) 4 blocks made a reverse-mode rollout 20% slower.
+    """
+    return int(min(4, max(1, round(capacity / 6400))))
+
+
 def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
              capacity: int | None = None, cell_capacity: int | None = None,
              growth: float = 1.25, blocks: int | None = None) -> PairList:
@@ -375,8 +385,8 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25).
     A given capacity is used as is, rounded up to a multiple of ``blocks`` (a too-small one
     overflows at the first build and the driver grows it). ``blocks``: how many blocks the
-    force loop splits the pairs into (default: ``old``'s, else 1; see
-    :func:`jaxregolith.dem.make_config`'s ``pair_blocks``).
+    force loop splits the pairs into (default: ``old``'s, else 1; ``"auto"``:
+    :func:`auto_blocks` of the capacity; see :func:`jaxregolith.dem.make_config`).
     """
     pos = jnp.asarray(pos)
     n = pos.shape[0]
@@ -386,11 +396,13 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
         cell_capacity = max(4, int(math.ceil(occ * growth)) + 1)
     if blocks is None:
         blocks = 1 if old is None else old.blocks
-    if not (isinstance(blocks, int) and blocks >= 1):
-        raise ValueError(f"blocks = {blocks!r} must be an integer >= 1")
     if capacity is None:
         cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity)
         capacity = max(16, int(math.ceil(int(cnt) * growth)))
+    if blocks == "auto":
+        blocks = auto_blocks(int(capacity))
+    if not (isinstance(blocks, int) and blocks >= 1):
+        raise ValueError(f"blocks = {blocks!r} must be an integer >= 1 or 'auto'")
     capacity = -(-int(capacity) // blocks) * blocks
     if old is None:
         old = PairList(

@@ -86,9 +86,12 @@ __all__ = [
 
 SCALES = ("cpu", "paper", "tiny")
 
-#: Default culling margin in mean particle diameters (chosen from
-#: ``benchmarks/excavation_culling.py``, see the README).
-DEFAULT_CULL_MARGIN_D = 4.0
+#: Default culling margin in mean particle diameters, chosen from
+#: ``benchmarks/excavation_culling.py --scale cpu`` (entry 25 deg, 1524 kg/m^3, Earth; README):
+#: the smallest margin whose peak-torque and work errors (5 d: 3.6 %, 4.2 %) are within the
+#: spread of two full runs that differ only in float summation order (4.5 %, 5.1 %); 4 d
+#: raised the peak torque by 30 % (the soil jams against the frozen region).
+DEFAULT_CULL_MARGIN_D = 5.0
 
 #: Time step of the pour, as a fraction of the Rayleigh time (the sweep's is the scene's).
 POUR_DT_FRACTION = 0.25
