@@ -7,7 +7,7 @@ against the full simulation -- peak torque, work over the sweep, and the RMS dif
 torque curves over the full run's peak. ``--json PATH`` writes the table.
 
     PYTHONPATH=src python benchmarks/excavation_culling.py [--scale tiny|cpu] [--entry-angle DEG]
-        [--margins 1,2,3,4] [--json PATH]
+        [--margins 1,2,3,4] [--spread] [--json PATH]
 """
 
 from __future__ import annotations
@@ -31,6 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("--margins", default="1,2,3,4", help="culling margins in mean diameters")
     ap.add_argument("--cache", default=".bench_cache", help="directory for the poured bed")
     ap.add_argument("--json", metavar="PATH", help="write the results table as JSON")
+    ap.add_argument("--spread", action="store_true",
+                    help="also run the full sweep with one pair block (forces summed in another "
+                         "order): the run-to-run spread the margins' errors are judged against")
     args = ap.parse_args(argv)
 
     import jax
@@ -48,11 +51,19 @@ def main(argv=None) -> int:
     print(f"bed: {bed.n} particles, solid fraction {bed.solid_fraction:.4f} "
           f"({time.perf_counter() - t0:.1f} s incl. cache)", flush=True)
 
-    def run(margin_d):
+    from jaxregolith.dem import neighbors
+
+    def run(margin_d, pair_blocks=None):
         sc = replace(base, cull_margin=None if margin_d is None else margin_d * 2 * base.bed.radius_mean)
-        ex.run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
-        t = time.perf_counter()
-        res = ex.run_sweep(sc, bed)
+        auto = neighbors.auto_blocks
+        if pair_blocks is not None:  # every pair list allocated in this run gets these blocks
+            neighbors.auto_blocks = lambda capacity: pair_blocks
+        try:
+            ex.run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
+            t = time.perf_counter()
+            res = ex.run_sweep(sc, bed)
+        finally:
+            neighbors.auto_blocks = auto
         return res, time.perf_counter() - t
 
     full, t_full = run(None)
@@ -61,9 +72,10 @@ def main(argv=None) -> int:
              "work_J": full.work_J, "sampled_mass_kg": full.sampled_mass_kg,
              "peak_err": 0.0, "work_err": 0.0, "rms_err": 0.0}]
     print(f"full: {full.kept} particles, {t_full:.1f} s", flush=True)
-    for m in margins:
-        res, t = run(m)
-        rows.append({"margin_d": m, "mobile": res.mobile, "simulated": res.kept,
+    cases = [(m, None) for m in margins] + ([(None, 1)] if args.spread else [])
+    for m, blocks in cases:
+        res, t = run(m, blocks)
+        rows.append({"margin_d": m, "pair_blocks": blocks, "mobile": res.mobile, "simulated": res.kept,
                      "steps": res.steps, "wall_s": t, "speedup": t_full / t,
                      "peak_torque_Nm": res.peak_torque_Nm, "work_J": res.work_J,
                      "sampled_mass_kg": res.sampled_mass_kg,
@@ -71,14 +83,17 @@ def main(argv=None) -> int:
                      "work_err": abs(res.work_J - full.work_J) / abs(full.work_J),
                      "rms_err": float(np.sqrt(np.mean((res.torque_Nm - full.torque_Nm) ** 2))
                                       / full.peak_torque_Nm)})
-        print(f"margin {m:g} d: {res.kept} particles, {t:.1f} s", flush=True)
+        print(f"{'full, 1 pair block' if m is None else f'margin {m:g} d'}: {res.kept} "
+              f"particles, {t:.1f} s", flush=True)
     hdr = ("margin [d]", "mobile", "simulated", "wall [s]", "speed-up", "peak T [N m]",
            "peak err", "work err", "rms err", "mass [g]")
     print(f"\nscene: scale {args.scale}, entry {angle:g} deg, {args.bulk_density:g} kg/m3, "
           f"{args.gravity}; {bed.n} particles, {full.steps} steps")
     print(" | ".join(f"{h:>11s}" for h in hdr))
     for r in rows:
-        vals = ("full" if r["margin_d"] is None else f"{r['margin_d']:g}", str(r["mobile"]),
+        label = ("full" if not r.get("pair_blocks") else "full, 1 blk") if r["margin_d"] is None \
+            else f"{r['margin_d']:g}"
+        vals = (label, str(r["mobile"]),
                 str(r["simulated"]), f"{r['wall_s']:.1f}", f"{r['speedup']:.2f}",
                 f"{r['peak_torque_Nm']:.4g}", f"{100 * r['peak_err']:.1f}%",
                 f"{100 * r['work_err']:.1f}%", f"{100 * r['rms_err']:.1f}%",
