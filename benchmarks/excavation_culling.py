@@ -51,19 +51,12 @@ def main(argv=None) -> int:
     print(f"bed: {bed.n} particles, solid fraction {bed.solid_fraction:.4f} "
           f"({time.perf_counter() - t0:.1f} s incl. cache)", flush=True)
 
-    from jaxregolith.dem import neighbors
-
     def run(margin_d, pair_blocks=None):
-        sc = replace(base, cull_margin=None if margin_d is None else margin_d * 2 * base.bed.radius_mean)
-        auto = neighbors.auto_blocks
-        if pair_blocks is not None:  # every pair list allocated in this run gets these blocks
-            neighbors.auto_blocks = lambda capacity: pair_blocks
-        try:
-            ex.run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
-            t = time.perf_counter()
-            res = ex.run_sweep(sc, bed)
-        finally:
-            neighbors.auto_blocks = auto
+        sc = replace(base, cull_margin=None if margin_d is None else margin_d * 2 * base.bed.radius_mean,
+                     pair_blocks=pair_blocks)
+        ex.run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
+        t = time.perf_counter()
+        res = ex.run_sweep(sc, bed)
         return res, time.perf_counter() - t
 
     full, t_full = run(None)

@@ -338,8 +338,7 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
                 jnp.max(jnp.where(res.active, delta, 0.0)))
 
     # Block by block (the list's layout, PairList.blocks): the blocks are independent, and on a
-    # CPU each block's working set stays in cache (measured: 2 or 4 blocks made the float32
-    # step ~12% faster on the benchmark bed, even on one core).
+    # CPU each block's working set stays in cache (neighbors.auto_blocks gives the measurements).
     mat = pair_material(params.particle, params.particle, params.pp)
     nb = pairs.blocks
     pb = pairs.capacity // nb

@@ -127,6 +127,8 @@ class ExcavationScene:
       settle_gravity: gravity [m/s^2] the bed is poured under (one bed for Earth and Moon).
       push_height: radial height of the scoop's pushing and side plates [m].
       skin_r: neighbour-list skin in largest radii (None: the engine's default, 0.2).
+      pair_blocks: the sweep's pair-list blocks (None: the engine's default,
+        :func:`jaxregolith.dem.make_config`).
       wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
         scoop and the floor are tested only against the mobile particles within this many mean
         diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
@@ -155,6 +157,7 @@ class ExcavationScene:
     push_height: float = 0.05
     skin_r: float | None = None
     wall_list_margin_d: float | None = 2.0
+    pair_blocks: int | None = None
 
     def key(self) -> str:
         """Short hash of the scene (names checkpoints)."""
@@ -568,7 +571,7 @@ def run_sweep(scene: ExcavationScene, bed: _bed.Bed, *, checkpoint_dir=None,
                   (True, True, False))
     skin = None if scene.skin_r is None else scene.skin_r * float(np.max(bed.radius))
     cfg = dem.make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.cohesion,
-                          skin=skin)
+                          skin=skin, pair_blocks=scene.pair_blocks)
     mobile, kept = select_particles(scene, bed, shovel, cfg.skin)
     idx = np.nonzero(kept)[0]
     theta_park = _parking_angle(shovel, bed, radius, mobile, dtype)
