@@ -63,6 +63,7 @@ __all__ = [
     "DEFAULT_DT_FRACTION",
     "MAX_DT_FRACTION",
     "init_state",
+    "reconfigure",
     "compute_forces",
     "step",
     "rollout",
@@ -110,6 +111,10 @@ class DEMConfig:
       pair_blocks: how many blocks the pair list is laid out in, and the force loop run over
         (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated); 0: chosen
         from the list's capacity when it is allocated (:func:`neighbors.auto_blocks`).
+      wall_lists: plane walls without a list of their own test only the particles within
+        reach (:func:`neighbors.listed_walls`); False: every particle, every step.
+      wall_range: largest gap at which a particle--wall contact acts [m] (the JKR range with
+        cohesion, else 0); a wall's list holds the particles closer than skin + wall_range.
     """
 
     dt: float
@@ -118,6 +123,8 @@ class DEMConfig:
     skin: float
     features: Features = field(default_factory=Features)
     pair_blocks: int = 1
+    wall_lists: bool = True
+    wall_range: float = 0.0
 
     def __post_init__(self):
         for name in ("dt", "cutoff", "skin"):
@@ -128,16 +135,26 @@ class DEMConfig:
         if not (isinstance(self.pair_blocks, int) and 0 <= self.pair_blocks <= 64):
             raise ValueError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [0, 64] "
                              "(0: automatic)")
+        if not (isinstance(self.wall_range, (int, float)) and math.isfinite(self.wall_range)
+                and self.wall_range >= 0):
+            raise ValueError(f"wall_range = {self.wall_range!r} must be a finite number >= 0 [m]")
+        object.__setattr__(self, "wall_range", float(self.wall_range))
+        object.__setattr__(self, "wall_lists", bool(self.wall_lists))
         neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
 
     @property
     def list_cutoff(self) -> float:
         return self.cutoff + self.skin
 
+    @property
+    def wall_margin(self) -> float:
+        """Gap [m] under which a particle is put on a wall's list: skin + wall_range."""
+        return self.skin + self.wall_range
+
 
 def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
                 friction=True, damping=True, skin=None, check_dt=True,
-                pair_blocks=None) -> DEMConfig:
+                pair_blocks=None, wall_lists=True) -> DEMConfig:
     """Build a :class:`DEMConfig` from concrete radii and parameters.
 
     The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
@@ -149,7 +166,8 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     (:func:`check_timestep`) unless ``check_dt`` is False. ``pair_blocks``: the pair list's
     blocks (:class:`DEMConfig`); default on a CPU backend 0, automatic (one block per
     ~6,400 pair slots, at most 4: :func:`neighbors.auto_blocks`), and 1 on an accelerator,
-    where one large kernel is best.
+    where one large kernel is best. ``wall_lists``: plane walls test only the particles
+    within reach (:class:`DEMConfig`).
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
                         cohesion=cohesion)
@@ -168,11 +186,19 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
         r_star = 0.5 * r_max
         a0 = float(jkr_scale(r_star, float(e_star), gamma))
         cutoff += 1.01 * abs(JKR_D_CRIT) * a0**2 / r_star
+    wall_range = 0.0
+    if cohesion == "jkr":
+        for wm in params.walls.values():  # particle--wall: R* = R, largest for R_max
+            g_w = float(np.max(np.asarray(wm.interaction.surface_energy)))
+            if g_w > 0:
+                e_w, _ = effective_moduli(params.particle, wm.elastic)
+                a_w = float(jkr_scale(r_max, float(e_w), g_w))
+                wall_range = max(wall_range, 1.01 * abs(JKR_D_CRIT) * a_w**2 / r_max)
     skin = 0.1 * r_max if skin is None else float(skin)
     if pair_blocks is None:
         pair_blocks = 0 if jax.default_backend() == "cpu" else 1
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
-                    pair_blocks=pair_blocks)
+                    pair_blocks=pair_blocks, wall_lists=wall_lists, wall_range=wall_range)
     if check_dt:
         check_timestep(dt, params, radius)
     return cfg
@@ -359,8 +385,12 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
 
     # ---- walls and bodies -------------------------------------------------------------------
     wall_f, wall_t, new_wt, new_wr, untested = [], [], [], [], []
+    wall_caps = pairs.wall_capacity
     for w, wall in enumerate(walls):
         cand = getattr(wall, "candidates", None)
+        engine_list = cand is None and w < len(wall_caps) and wall_caps[w] > 0
+        if engine_list:  # the pair list's list of this wall: complete by construction
+            cand = pairs.wall_idx[w]
         if cand is None:  # every particle is tested against this wall
             sel, pos_w, rad_w, mass_w, mob_w = None, particles.pos, radius, mass, mobile
             vel_w, omega_w = vel_t, omega_t
@@ -373,11 +403,15 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
             mob_w = mobile[sel] & in_list
             vel_w, omega_w = vel_t[:, sel], omega_t[:, sel]
             hist_t, hist_r = wall_tangential[w][:, sel], wall_rolling[w][:, sel]
-            tested = jnp.zeros(n + 1, bool).at[cand].set(True, mode="drop")[:n]
-            moved = safe_norm(box.displacement(jnp.asarray(wall.ref_pos, dtype), particles.pos),
-                              axis=-1)
-            room = jnp.where(mobile & ~tested, jnp.asarray(wall.slack, dtype) - moved, jnp.inf)
-            untested.append(jnp.min(room))
+            if engine_list:
+                untested.append(jnp.asarray(jnp.inf, dtype))
+            else:
+                tested = jnp.zeros(n + 1, bool).at[cand].set(True, mode="drop")[:n]
+                moved = safe_norm(
+                    box.displacement(jnp.asarray(wall.ref_pos, dtype), particles.pos), axis=-1)
+                room = jnp.where(mobile & ~tested, jnp.asarray(wall.slack, dtype) - moved,
+                                 jnp.inf)
+                untested.append(jnp.min(room))
         wc = wall.contacts(pos_w, rad_w, t)
         wm = params.walls[wall.material]
         wmat = pair_material(params.particle, wm.elastic, wm.interaction)
@@ -451,13 +485,15 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
     x = config.box.wrap(x)
 
     pairs = state.pairs
+    t = (state.step + 1).astype(x.dtype) * dt
     pairs = jax.lax.cond(
-        neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin),
-        lambda pl: neighbors.rebuild(pl, x, p.mobile, config.box, config.list_cutoff),
+        neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin, walls, t),
+        lambda pl: neighbors.rebuild(pl, x, p.mobile, config.box, config.list_cutoff,
+                                     walls=walls, radius=p.radius, t=t,
+                                     wall_margin=config.wall_margin),
         lambda pl: pl,
         pairs,
     )
-    t = (state.step + 1).astype(x.dtype) * dt
     moved = replace(p, pos=x, vel=v_half, omega=w_half)
     force, torque, (tan, rol), (wtan, wrol), out = compute_forces(
         moved, pairs, state.wall_tangential, state.wall_rolling, params, config, walls, t,
@@ -491,20 +527,50 @@ def _skipped_output(walls, dtype) -> StepOutput:
 
 
 def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls=(), *,
-               pair_capacity: int | None = None, cell_capacity: int | None = None) -> DEMState:
+               pair_capacity: int | None = None, cell_capacity: int | None = None,
+               wall_capacity: tuple | None = None) -> DEMState:
     """Allocate the pair list and histories and evaluate the initial forces (not jitted).
 
-    ``pair_capacity``/``cell_capacity``: fixed capacities (default: measured x 1.25). Too small
-    ones are legal: :func:`simulate` grows them on overflow.
+    ``pair_capacity``/``cell_capacity``/``wall_capacity`` (one per wall; 0 for a wall with no
+    engine list): fixed capacities (default: measured x 1.25). Too small ones are legal:
+    :func:`simulate` grows them on overflow.
     """
     pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
                                capacity=pair_capacity, cell_capacity=cell_capacity,
-                               blocks=config.pair_blocks or "auto")
+                               blocks=config.pair_blocks or "auto",
+                               **_wall_args(config, walls, particles, wall_capacity=wall_capacity))
     n = particles.n
     dtype = particles.pos.dtype
     wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)
     state = DEMState(particles, pairs, wt, wt, jnp.int32(0), jnp.int32(OK))
     return _prime_jit(state, params, config, tuple(walls))
+
+
+def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=()) -> DEMState:
+    """Carry ``state`` into another configuration or laws (not jitted): the neighbour and wall
+    lists are reallocated for ``config`` at the state's positions, each pair keeping its
+    contact history, the particle--wall histories are kept, and the forces are evaluated under
+    ``params``. E.g. to continue a settled bed in float32 (cast the state's arrays first) or
+    with JKR switched on."""
+    p = state.particles
+    t = float(state.step) * config.dt
+    pairs = neighbors.allocate(p.pos, p.mobile, config.box, config.list_cutoff, old=state.pairs,
+                               blocks=config.pair_blocks or "auto",
+                               **_wall_args(config, walls, p, t=t))
+    walls = tuple(walls)
+    if len(state.wall_tangential) != len(walls):
+        n = p.n
+        wt = tuple(jnp.zeros((3, n, w.n_slots), p.pos.dtype) for w in walls)
+        state = replace(state, wall_tangential=wt, wall_rolling=wt)
+    return _prime_jit(replace(state, pairs=pairs), params, config, walls)
+
+
+def _wall_args(config: DEMConfig, walls, particles, t=0.0, wall_capacity=None) -> dict:
+    """The wall-list arguments of :func:`neighbors.allocate` for this scene."""
+    if not config.wall_lists:
+        return {}
+    return dict(walls=tuple(walls), radius=particles.radius, t=t,
+                wall_margin=config.wall_margin, wall_capacity=wall_capacity)
 
 
 def _prime(state: DEMState, params, config, walls):
@@ -627,19 +693,27 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
             k = min(chunk, n_steps - done)
             new, out = _rollout_jit(state, params, config, walls, n_steps=k)
             if bool(new.pairs.overflow):
+                wneed = [int(x) for x in new.pairs.wall_needed]
                 if reallocs >= max_reallocations:
                     raise RuntimeError(
                         f"neighbour list still overflows after {reallocs} reallocations "
-                        f"(needs {int(new.pairs.needed)} pairs, {int(new.pairs.cell_needed)} per cell)"
+                        f"(needs {int(new.pairs.needed)} pairs, {int(new.pairs.cell_needed)} per "
+                        f"cell, {wneed} on the wall lists)"
                     )
                 reallocs += 1
                 cap = max(state.pairs.capacity,
                           int(math.ceil(int(new.pairs.needed) * growth)))
                 ccap = max(state.pairs.cell_capacity,
                            int(math.ceil(int(new.pairs.cell_needed) * growth)))
+                wcap = tuple(max(c, int(math.ceil(w * growth))) if c else 0
+                             for c, w in zip(state.pairs.wall_capacity, wneed))
+                wargs = _wall_args(config, walls, state.particles,
+                                   t=float(state.step) * config.dt, wall_capacity=wcap)
+                if not any(wcap):
+                    wargs = {}
                 pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
                                            config.box, config.list_cutoff, old=state.pairs,
-                                           capacity=cap, cell_capacity=ccap)
+                                           capacity=cap, cell_capacity=ccap, **wargs)
                 state = replace(state, pairs=pairs)
                 continue  # redo this chunk from its start state
             bad = int(new.bad_step)

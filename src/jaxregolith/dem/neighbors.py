@@ -21,6 +21,13 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   (XLA CPU sorts a single key array far faster than a two-key ``lexsort``).
 * History follows its pair: :func:`remap_history` finds each new pair's old slot by a
   binary search on the old (sorted) list.
+* Walls: a plane wall with no list of its own gets one here (:func:`listed_walls`), built with
+  the pairs: the mobile particles whose gap to it is under skin + the particle--wall JKR
+  range; only those are tested against it until the next build (a settled bed's floor touches
+  one layer, and testing every particle against it cost ~10% of a step on the benchmark bed).
+  The list stays complete: a build comes before any particle moves skin/2 and, for a moving
+  plane, before the plane moves skin/2 along its normal (:func:`needs_rebuild`). Capacity and
+  overflow as for the pairs.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import _xla
-from jaxregolith.dem.boundaries import Box
+from jaxregolith.dem.boundaries import Box, Plane
 from jaxregolith.dem.state import PairList
 
 __all__ = [
@@ -47,6 +54,8 @@ __all__ = [
     "rebuild",
     "needs_rebuild",
     "allocate",
+    "listed_walls",
+    "build_wall_list",
 ]
 
 # Half stencil: the own cell and the 13 neighbour offsets lexicographically after (0, 0, 0).
@@ -331,16 +340,59 @@ def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int,
     return tuple(jnp.where(found, h[:, idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
 
 
+def listed_walls(walls) -> tuple:
+    """Which walls get an engine-made candidate list: :class:`Plane` walls without one of
+    their own (``candidates`` None). Other walls (tools, bodies) test every particle or use
+    the list their scene gives them."""
+    return tuple(isinstance(w, Plane) and w.candidates is None for w in walls)
+
+
+def build_wall_list(wall, pos, radius, mobile, t, margin, capacity: int):
+    """Indices [capacity] of the mobile particles whose gap to ``wall`` at time ``t`` is under
+    ``margin`` (padding N), and how many there are (int32; > capacity: overflow)."""
+    n = pos.shape[0]
+    overlap = wall.contacts(pos, radius, t).overlap  # [N, S]
+    near = mobile & jnp.any(overlap > -margin, axis=1)
+    idx = jnp.nonzero(near, size=capacity, fill_value=n)[0].astype(jnp.int32)
+    return idx, jnp.sum(near, dtype=jnp.int32)
+
+
+def _wall_lists(pairs: PairList, walls, pos, radius, mobile, t, margin, wall_capacity):
+    """(wall_idx, wall_needed) for ``walls`` with the capacities ``wall_capacity`` (0: none)."""
+    idx, needed = [], []
+    for w, cap in enumerate(wall_capacity):
+        old_need = pairs.wall_needed[w] if w < len(pairs.wall_needed) else jnp.int32(0)
+        if cap and w < len(walls):
+            i, cnt = build_wall_list(walls[w], pos, radius, mobile, t, margin, cap)
+            idx.append(i)
+            needed.append(jnp.maximum(old_need, cnt))
+        else:
+            idx.append(jnp.zeros((0,), jnp.int32))
+            needed.append(jnp.asarray(old_need, jnp.int32))
+    return tuple(idx), tuple(needed)
+
+
 def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
-            cell_capacity: int | None = None, blocks: int | None = None) -> PairList:
-    """Rebuild the list at ``pos`` (jittable; capacities and blocks default to the current ones)."""
+            cell_capacity: int | None = None, blocks: int | None = None, *, walls=(),
+            radius=None, t=0.0, wall_margin: float = 0.0,
+            wall_capacity: tuple | None = None) -> PairList:
+    """Rebuild the list at ``pos`` (jittable; capacities and blocks default to the current ones).
+
+    Walls with a list (``wall_capacity`` > 0, default: the current capacities) get theirs
+    rebuilt at time ``t`` with gap margin ``wall_margin`` [m] (needs ``radius``).
+    """
     n = pos.shape[0]
     capacity = pairs.capacity if capacity is None else capacity
     cell_capacity = pairs.cell_capacity if cell_capacity is None else cell_capacity
     blocks = pairs.blocks if blocks is None else blocks
+    wall_capacity = pairs.wall_capacity if wall_capacity is None else tuple(wall_capacity)
     i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity, blocks)
     tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n,
                              pairs.blocks)
+    if any(wall_capacity) and radius is None:
+        raise ValueError("rebuild: radius is needed to build the wall lists")
+    wall_idx, wall_needed = _wall_lists(pairs, walls, pos, radius, mobile, t, wall_margin,
+                                        wall_capacity)
     return PairList(
         i=i,
         j=j,
@@ -352,19 +404,36 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
         n_builds=pairs.n_builds + 1,
         cell_capacity=cell_capacity,
         blocks=blocks,
+        wall_idx=wall_idx,
+        wall_needed=wall_needed,
+        ref_time=jnp.asarray(t, pos.dtype),
     )
 
 
-def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float):
-    """True when a mobile particle moved more than skin/2 since the last build."""
+def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float, walls=(), t=None):
+    """True when a mobile particle moved more than skin/2 since the last build, or a listed
+    plane wall (``walls``, at time ``t``) did along its normal."""
     d = box.displacement(pairs.ref_pos, pos)
     d2 = jnp.where(mobile, jnp.sum(d * d, axis=-1), 0.0)
-    return jnp.max(d2) > (0.5 * skin) ** 2
+    out = jnp.max(d2) > (0.5 * skin) ** 2
+    for w, cap in enumerate(pairs.wall_capacity):
+        if cap and w < len(walls):
+            wall = walls[w]
+            nrm = jnp.asarray(wall.normal, pos.dtype)
+            speed = jnp.abs(jnp.dot(jnp.asarray(wall.velocity, pos.dtype), nrm)) / jnp.sqrt(
+                jnp.sum(nrm * nrm))
+            out = out | (speed * (t - pairs.ref_time) > 0.5 * skin)
+    return out
 
 
 _count_jit = _xla.jit(count_pairs, static_argnums=(2, 3, 4))
 _occ_jit = _xla.jit(cell_occupancy, static_argnums=(1, 2))
-_rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6, 7))
+_rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6, 7),
+                        static_argnames=("wall_margin", "wall_capacity"))
+_wall_count_jit = _xla.jit(
+    lambda walls, pos, radius, mobile, t, margin: tuple(
+        build_wall_list(w, pos, radius, mobile, t, margin, 1)[1] for w in walls),
+    static_argnums=(5,))
 
 
 def auto_blocks(capacity: int) -> int:
@@ -379,7 +448,8 @@ def auto_blocks(capacity: int) -> int:
 
 def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
              capacity: int | None = None, cell_capacity: int | None = None,
-             growth: float = 1.25, blocks: int | None = None) -> PairList:
+             growth: float = 1.25, blocks: int | None = None, walls=(), radius=None,
+             t=0.0, wall_margin: float = 0.0, wall_capacity: tuple | None = None) -> PairList:
     """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25).
@@ -387,6 +457,11 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     overflows at the first build and the driver grows it). ``blocks``: how many blocks the
     force loop splits the pairs into (default: ``old``'s, else 1; ``"auto"``:
     :func:`auto_blocks` of the capacity; see :func:`jaxregolith.dem.make_config`).
+
+    ``walls``: the scene's walls; those :func:`listed_walls` picks get a list of the particles
+    within ``wall_margin`` [m] of them at time ``t`` (needs ``radius``), with capacities
+    ``wall_capacity`` (one per wall, 0 for an unlisted one; default: measured x ``growth``,
+    at least 32).
     """
     pos = jnp.asarray(pos)
     n = pos.shape[0]
@@ -404,6 +479,21 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     if not (isinstance(blocks, int) and blocks >= 1):
         raise ValueError(f"blocks = {blocks!r} must be an integer >= 1 or 'auto'")
     capacity = -(-int(capacity) // blocks) * blocks
+    walls = tuple(walls)
+    listed = listed_walls(walls)
+    if wall_capacity is None:
+        wall_capacity = (0,) * len(walls)
+        if any(listed):
+            if radius is None:
+                raise ValueError("allocate: radius is needed to list particles near walls")
+            counts = _wall_count_jit(walls, pos, jnp.asarray(radius, dtype), mobile,
+                                     jnp.asarray(t, dtype), float(wall_margin))
+            wall_capacity = tuple(max(32, int(math.ceil(int(c) * growth))) if ok else 0
+                                  for c, ok in zip(counts, listed))
+    wall_capacity = tuple(int(c) for c in wall_capacity)
+    if len(wall_capacity) != len(walls):
+        raise ValueError(f"wall_capacity {wall_capacity} must give one capacity per wall "
+                         f"({len(walls)} walls)")
     if old is None:
         old = PairList(
             i=jnp.full((1,), n, jnp.int32),
@@ -416,8 +506,12 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
             n_builds=jnp.int32(0),
             cell_capacity=cell_capacity,
             blocks=1,
+            ref_time=jnp.asarray(t, dtype),
         )
-    else:
-        # a fresh allocation forgets the overflow counters of the old list
-        old = replace(old, needed=jnp.int32(0), cell_needed=jnp.int32(0))
-    return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity, blocks)
+    # a fresh allocation forgets the overflow counters of the old list
+    old = replace(old, needed=jnp.int32(0), cell_needed=jnp.int32(0),
+                  wall_needed=tuple(jnp.int32(0) for _ in walls), ref_time=jnp.asarray(t, dtype))
+    return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity, blocks,
+                        walls=walls, radius=None if radius is None else jnp.asarray(radius, dtype),
+                        t=jnp.asarray(t, dtype), wall_margin=float(wall_margin),
+                        wall_capacity=wall_capacity)

@@ -80,6 +80,12 @@ class PairList:
       cell_capacity: static int, particles per cell.
       blocks: static int, the list is laid out in this many equal blocks, each sorted by (i, j)
         with its padding at its end, and the blocks in (i, j) order (1: one sorted list).
+      wall_idx: one int32 array per wall: the mobile particles within reach of that wall at
+        the last build (padding N; capacity = its length), tested against it until the next
+        build; length 0: the wall has no such list (every particle is tested, or the wall
+        brings its own ``candidates``). See :func:`jaxregolith.dem.neighbors.listed_walls`.
+      wall_needed: one int32 per wall, the most particles any build of its list found.
+      ref_time: time of the last build [s] (a moving listed plane also triggers a rebuild).
     """
 
     i: jax.Array
@@ -92,15 +98,27 @@ class PairList:
     n_builds: jax.Array
     cell_capacity: int = field(default=8, metadata=dict(static=True))
     blocks: int = field(default=1, metadata=dict(static=True))
+    wall_idx: tuple = ()
+    wall_needed: tuple = ()
+    ref_time: jax.Array | float = 0.0
 
     @property
     def capacity(self) -> int:
         return self.i.shape[0]
 
     @property
+    def wall_capacity(self) -> tuple:
+        """Capacity of each wall's list (0: the wall has none)."""
+        return tuple(int(a.shape[0]) for a in self.wall_idx)
+
+    @property
     def overflow(self):
-        """Bool array: some build needed more pair slots or cell slots than there are."""
-        return (self.needed > self.capacity) | (self.cell_needed > self.cell_capacity)
+        """Bool array: some build needed more pair, cell or wall-list slots than there are."""
+        ov = (self.needed > self.capacity) | (self.cell_needed > self.cell_capacity)
+        for cap, need in zip(self.wall_capacity, self.wall_needed):
+            if cap:
+                ov = ov | (need > cap)
+        return ov
 
 
 @jax.tree_util.register_dataclass

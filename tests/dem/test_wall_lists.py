@@ -1,0 +1,190 @@
+"""Engine-made wall lists: a plane tests only the particles within reach, and a run with them
+is the run that tests every particle (static and moving planes, JKR range, overflow)."""
+
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith import dem
+from jaxregolith.dem import neighbors
+from jaxregolith.dem.validate import RADIUS, _lattice, uniform_params
+
+SIDE = 0.0105
+BOX = dem.Box((0, 0, 0), (SIDE, SIDE, 0.03), (True, True, False))
+STEPS = 400
+CAP = dict(pair_capacity=400, cell_capacity=12)
+
+
+def _scene(walls, surface_energy=0.0, cohesion="none", vz=-0.3, friction=0.5):
+    params = uniform_params(restitution=0.5, static_friction=friction, rolling_friction=0.3,
+                            surface_energy=surface_energy, gravity=(0.0, 0.0, -9.81))
+    pos, rng = _lattice(3, 3, 3, SIDE / 3, RADIUS + 2e-4, 2e-4, seed=3)
+    vel = jnp.asarray(rng.normal(0, 0.05, pos.shape) + [0.0, 0.0, vz])
+    omega = jnp.asarray(rng.normal(0, 5.0, pos.shape))
+    parts = dem.make_particles(pos, RADIUS, vel=vel, omega=omega)
+    cfg = dem.make_config(1.5e-5, BOX, np.asarray(parts.radius), params, rolling="cdt",
+                          cohesion=cohesion, skin=0.2 * RADIUS, pair_blocks=1)
+    return parts, params, cfg, walls
+
+
+def _run(parts, params, cfg, walls, lists, **kw):
+    cfg = replace(cfg, wall_lists=lists)
+    state = dem.init_state(parts, params, cfg, walls, **CAP, **kw)
+    return state, dem.simulate(state, params, cfg, walls, STEPS, chunk=STEPS)
+
+
+def _same(a, b):
+    np.testing.assert_allclose(a.state.particles.pos, b.state.particles.pos, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(a.state.particles.vel, b.state.particles.vel, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a.outputs.wall_force, b.outputs.wall_force, rtol=1e-10,
+                               atol=1e-13)
+    np.testing.assert_allclose(a.outputs.wall_torque, b.outputs.wall_torque, rtol=1e-10,
+                               atol=1e-15)
+
+
+def test_floor_list_holds_the_near_layer_and_reproduces_the_full_run():
+    parts, params, cfg, walls = _scene((dem.floor(0.0),))
+    st_l, listed = _run(parts, params, cfg, walls, True)
+    st_f, full = _run(parts, params, cfg, walls, False)
+    assert not any(st_f.pairs.wall_capacity)  # every particle tested
+    (cap,) = st_l.pairs.wall_capacity
+    idx = np.asarray(st_l.pairs.wall_idx[0])
+    # at the start only bottom-layer spheres (gaps 0.2 +- 0.2 mm; margin = skin = 0.3 mm) are
+    # listed (the lattice runs z fastest: the bottom layer is 0, 3, 6, ...)
+    gap = np.asarray(parts.pos[:, 2] - parts.radius)
+    expected = np.nonzero(gap < cfg.wall_margin)[0]
+    assert 5 <= expected.size <= 9 and np.all(expected % 3 == 0)
+    np.testing.assert_array_equal(idx[idx < parts.n], expected)
+    assert np.all(idx[expected.size:] == parts.n) and cap >= 32
+    # the bottom layer lands on the floor; the list is rebuilt with the pairs; same run
+    assert float(np.max(np.abs(full.outputs.wall_force[:, 0, 2]))) > 0
+    assert int(listed.state.pairs.n_builds - st_l.pairs.n_builds) >= 2
+    assert int(listed.state.pairs.wall_needed[0]) >= expected.size
+    _same(listed, full)
+    assert np.all(np.isinf(listed.outputs.untested_room))
+
+
+def test_too_small_wall_list_is_grown_and_gives_the_same_trajectory():
+    parts, params, cfg, walls = _scene((dem.floor(0.0),))
+    st, small = _run(parts, params, cfg, walls, True, wall_capacity=(2,))
+    assert st.pairs.wall_capacity == (2,) and bool(st.pairs.overflow)
+    _, full = _run(parts, params, cfg, walls, False)
+    assert small.reallocations >= 1
+    (cap,) = small.state.pairs.wall_capacity
+    assert cap >= int(small.state.pairs.wall_needed[0]) > 2
+    _same(small, full)
+
+
+def test_moving_lid_forces_rebuilds_and_reproduces_the_full_run():
+    # a lid 0.5 mm above the top spheres coming down at 0.3 m/s: it reaches them after ~110
+    # steps and pushes 1.2 mm into the top layer by the end
+    top = 2 * (SIDE / 3) + RADIUS + 2e-4 + RADIUS
+    lid = dem.Plane(point=jnp.asarray([0.0, 0.0, top + 5e-4]), normal=jnp.asarray([0.0, 0.0, -1.0]),
+                    velocity=jnp.asarray([0.0, 0.0, -0.3]), torque_center=jnp.zeros(3),
+                    material="floor")
+    parts, params, cfg, walls = _scene((dem.floor(0.0), lid), vz=0.0)
+    st_l, listed = _run(parts, params, cfg, walls, True)
+    _, full = _run(parts, params, cfg, walls, False)
+    assert st_l.pairs.wall_capacity[1] > 0
+    assert float(np.max(np.abs(full.outputs.wall_force[:, 1, 2]))) > 0  # the lid pushed
+    # the lid alone moves skin/2 = 0.15 mm in 33 steps: at least STEPS/33 builds
+    assert int(listed.state.pairs.n_builds - st_l.pairs.n_builds) >= STEPS // 34
+    _same(listed, full)
+    # needs_rebuild: the lid's motion alone triggers it
+    pl = st_l.pairs
+    pos = st_l.particles.pos
+    t_half = 0.5 * cfg.skin / 0.3
+    assert not bool(neighbors.needs_rebuild(pl, pos, st_l.particles.mobile, BOX, cfg.skin, walls,
+                                            0.99 * t_half))
+    assert bool(neighbors.needs_rebuild(pl, pos, st_l.particles.mobile, BOX, cfg.skin, walls,
+                                        1.01 * t_half))
+
+
+def test_jkr_wall_range_lists_particles_within_the_attraction_range():
+    parts, params, cfg, walls = _scene((dem.floor(0.0),), surface_energy=0.5, cohesion="jkr")
+    assert cfg.wall_range > 0 and cfg.wall_margin == pytest.approx(cfg.skin + cfg.wall_range)
+    # one sphere just inside the wall's JKR range (below skin + range, beyond skin alone)
+    gap = cfg.skin + 0.5 * cfg.wall_range
+    pos = np.asarray(parts.pos).copy()
+    pos[0, 2] = RADIUS + gap
+    p2 = replace(parts, pos=jnp.asarray(pos))
+    idx, cnt = neighbors.build_wall_list(walls[0], p2.pos, p2.radius, p2.mobile, 0.0,
+                                         cfg.wall_margin, 32)
+    assert 0 in np.asarray(idx)[: int(cnt)]
+    idx2, cnt2 = neighbors.build_wall_list(walls[0], p2.pos, p2.radius, p2.mobile, 0.0,
+                                           cfg.skin, 32)
+    assert 0 not in np.asarray(idx2)[: int(cnt2)]
+    _, listed = _run(parts, params, cfg, walls, True)
+    _, full = _run(parts, params, cfg, walls, False)
+    _same(listed, full)
+
+
+def test_frozen_particles_are_not_listed_and_scene_lists_are_kept():
+    parts, params, cfg, walls = _scene((dem.floor(0.0),))
+    mobile = np.ones(parts.n, bool)
+    mobile[[3, 6, 9]] = False  # three of the bottom layer
+    p2 = replace(parts, mobile=jnp.asarray(mobile))
+    st = dem.init_state(p2, params, cfg, walls, **CAP)
+    idx = np.asarray(st.pairs.wall_idx[0])
+    near = np.asarray(parts.pos[:, 2] - parts.radius) < cfg.wall_margin
+    assert near[[3, 6, 9]].all()
+    np.testing.assert_array_equal(idx[idx < parts.n], np.nonzero(near & mobile)[0])
+    # a wall with its own candidates gets no engine list
+    own = (replace(walls[0], candidates=jnp.arange(parts.n, dtype=jnp.int32),
+                   ref_pos=parts.pos, slack=jnp.full(parts.n, 1.0)),)
+    assert neighbors.listed_walls(own) == (False,)
+    assert dem.init_state(parts, params, cfg, own, **CAP).pairs.wall_capacity == (0,)
+
+
+def test_reconfigure_carries_histories_into_float32_and_new_laws():
+    # friction high enough that no contact slides: a sliding spring sits exactly at its Coulomb
+    # cap, where an evaluation that does not advance it (dt = 0, as init_state's) switches its
+    # damping on or off by round-off, so two compiled programs may differ there
+    parts, params, cfg, walls = _scene((dem.floor(0.0),), friction=5.0)
+    state = dem.init_state(parts, params, cfg, walls, **CAP)
+    res = dem.simulate(state, params, cfg, walls, 3 * STEPS, chunk=STEPS)
+    assert res.outputs.n_contacts[-1] >= 5
+    run = res.state
+    # same config: the state continues as if never reconfigured
+    again = dem.reconfigure(run, params, cfg, walls)
+    live = np.asarray(run.pairs.i) < parts.n
+    key = lambda pl: np.asarray(pl.i) * (parts.n + 1) + np.asarray(pl.j)  # noqa: E731
+    old = dict(zip(key(run.pairs)[live], np.asarray(run.pairs.tangential).T[live]))
+    # (the list is built afresh at the current positions: pairs that came into range since the
+    # last build are new, with no history; every pair of the old list keeps its spring)
+    new_live = np.asarray(again.pairs.i) < parts.n
+    new = dict(zip(key(again.pairs)[new_live], np.asarray(again.pairs.tangential).T[new_live]))
+    assert set(old) <= set(new)
+    assert any(np.any(xi != 0) for xi in old.values())
+    for k, xi in new.items():
+        np.testing.assert_array_equal(xi, old.get(k, np.zeros(3)))
+    # its forces are those of the old lists at the same state (evaluated, as init_state does,
+    # at the state's velocities without advancing the springs)
+    derived = dem.mass_and_inertia(run.particles.radius, params.density)
+    f_old, t_old, _, _, _ = jax.jit(dem.compute_forces, static_argnums=(5,))(
+        run.particles, run.pairs, run.wall_tangential, run.wall_rolling, params, cfg, walls,
+        0.0, derived, 0.0)
+    np.testing.assert_allclose(again.particles.force, f_old, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(again.particles.torque, t_old, rtol=1e-12, atol=1e-18)
+    assert again.pairs.wall_capacity[0] > 0
+    # float32 and no rolling friction: a state of that dtype whose forces are those laws'
+    p32 = params.astype(jnp.float32)
+    st32 = jax.tree_util.tree_map(
+        lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, run)
+    cfg2 = dem.make_config(cfg.dt, BOX, np.asarray(parts.radius), p32, rolling="none",
+                           skin=cfg.skin)
+    w32 = (dem.floor(0.0, dtype=jnp.float32),)
+    st2 = dem.reconfigure(st32, p32, cfg2, w32)
+    assert st2.particles.force.dtype == jnp.float32
+    assert st2.pairs.tangential.dtype == jnp.float32
+    ref = dem.init_state(st32.particles, p32, cfg2, w32)
+    f, _, _, _, _ = dem.compute_forces(st2.particles, st2.pairs, st2.wall_tangential,
+                                       st2.wall_rolling, p32, cfg2, w32, 0.0,
+                                       dem.mass_and_inertia(st32.particles.radius, p32.density),
+                                       0.0)
+    np.testing.assert_allclose(st2.particles.force, f, rtol=1e-6, atol=1e-9)
+    # ... and which differ from a fresh start's (the springs were carried over)
+    assert not np.allclose(st2.particles.force, ref.particles.force, rtol=1e-3, atol=1e-9)
