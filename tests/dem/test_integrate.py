@@ -280,3 +280,31 @@ def test_wall_candidates_give_the_same_trajectory():
     w_bad = (replace(w[0], slack=jnp.zeros(n)),)
     _, out_bad = dem.step(res.state, params, cfg, w_bad)
     assert float(out_bad.untested_room[0]) < 0
+
+
+@pytest.mark.parametrize("fractions", [(0.9,), (0.05,)])
+def test_prefix_of_the_pair_blocks_gives_the_same_run(monkeypatch, fractions):
+    # with the threshold lowered, the force loop computes only a prefix of every block when
+    # the real pairs fit in it (0.9 of this list's blocks: they do; 0.05: they do not, and the
+    # whole blocks are computed): the run must be the one over the whole list
+    import jaxregolith.dem.integrate as integrate
+
+    state, params, cfg, walls = _scene(**CAP)
+
+    def run():
+        f = jax.jit(lambda s, p, w: dem.rollout(s, p, cfg, w, CHUNK))
+        return f(state, params, walls)
+
+    ref_state, ref_out = run()
+    monkeypatch.setattr(integrate, "PREFIX_MIN_SLOTS", 1)
+    monkeypatch.setattr(integrate, "PREFIX_FRACTIONS", fractions)
+    st, out = run()
+    real = int(jnp.max(jnp.sum(ref_state.pairs.i < state.particles.n)))
+    assert real > 0
+    if fractions == (0.9,):  # the real pairs of each block fit in the prefix
+        assert -(-real // ref_state.pairs.blocks) <= math.ceil(0.9 * CAP["pair_capacity"] / 2)
+    np.testing.assert_allclose(st.particles.pos, ref_state.particles.pos, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(st.pairs.tangential, ref_state.pairs.tangential, rtol=0,
+                               atol=1e-18)
+    np.testing.assert_allclose(out.wall_force, ref_out.wall_force, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(out.n_contacts, ref_out.n_contacts)

@@ -25,6 +25,7 @@ list; :func:`simulate` reallocates and redoes the chunk.
 
 from __future__ import annotations
 
+import functools
 import math
 import pickle
 from dataclasses import dataclass, field, replace
@@ -79,6 +80,15 @@ __all__ = [
 DEFAULT_DT_FRACTION = 0.2
 #: Largest fraction of the Rayleigh time a run accepts.
 MAX_DT_FRACTION = 0.4
+#: Pair lists of at least this many slots compute only the shortest prefix of every block,
+#: among these fractions of it and the whole block, that holds its real pairs
+#: (:func:`compute_forces`; a list is allocated at 1.25 x its need, i.e. 0.8 of it real).
+#: Measured on the benchmark bed (34k slots, float32, one core, same process): 0.82 alone
+#: made a step ~6% faster, (0.82, 0.9) ~4%; the extra branch costs compile time (5.5 s ->
+#: 8.3 s with one, 11 s with two), which only long runs of large lists win back, hence the
+#: threshold (the CPU-scale excavation's lists are 10-15k slots).
+PREFIX_MIN_SLOTS = 16384
+PREFIX_FRACTIONS = (0.82,)
 
 _TRACES = {"step": 0}
 
@@ -368,20 +378,42 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     mat = pair_material(params.particle, params.particle, params.pp)
     nb = pairs.blocks
     pb = pairs.capacity // nb
-    blocks = [block_forces(pairs.i[b * pb:(b + 1) * pb], pairs.j[b * pb:(b + 1) * pb],
-                           pairs.tangential[:, b * pb:(b + 1) * pb],
-                           pairs.rolling[:, b * pb:(b + 1) * pb]) for b in range(nb)]
-    summed = blocks[0][0]
-    for blk in blocks[1:]:
-        summed = summed + blk[0]
-    force, torque = summed[:, :3], summed[:, 3:]
-    if nb == 1:
-        new_tan, new_rol = blocks[0][1], blocks[0][2]
+
+    def pair_forces(length):
+        """The particle--particle sums over the first ``length`` slots of every block (the
+        later slots must be padding: their new histories are zero)."""
+        blocks = [block_forces(pairs.i[b * pb:b * pb + length], pairs.j[b * pb:b * pb + length],
+                               pairs.tangential[:, b * pb:b * pb + length],
+                               pairs.rolling[:, b * pb:b * pb + length]) for b in range(nb)]
+        summed = blocks[0][0]
+        for blk in blocks[1:]:
+            summed = summed + blk[0]
+        if length < pb:
+            pad = jnp.zeros((3, pb - length), dtype)
+            tan = [jnp.concatenate([blk[1], pad], axis=1) for blk in blocks]
+            rol = [jnp.concatenate([blk[2], pad], axis=1) for blk in blocks]
+        else:
+            tan, rol = [blk[1] for blk in blocks], [blk[2] for blk in blocks]
+        new_tan = tan[0] if nb == 1 else jnp.concatenate(tan, axis=1)
+        new_rol = rol[0] if nb == 1 else jnp.concatenate(rol, axis=1)
+        n_contacts = sum(blk[3] for blk in blocks[1:]) + blocks[0][3]
+        max_overlap = jnp.max(jnp.stack([blk[4] for blk in blocks]))
+        return summed, new_tan, new_rol, n_contacts, max_overlap
+
+    # Padding is most of the list's spare capacity (a list is allocated 25% larger than its
+    # need), and a padding slot costs what a pair does. In a large list a block's real pairs
+    # are a prefix of it (neighbors._block_layout), so only the shortest of PREFIX_FRACTIONS of
+    # every block that holds them is computed (a lax.switch between compiled lengths; the
+    # result is the same as over the whole list, bit for bit in the measurements).
+    lengths = sorted({min(pb, int(math.ceil(f * pb))) for f in PREFIX_FRACTIONS} | {pb})
+    if pairs.capacity >= PREFIX_MIN_SLOTS and len(lengths) > 1:
+        per_block = -(-jnp.sum(pairs.i < n, dtype=jnp.int32) // nb)  # real pairs per block
+        which = sum((per_block > ln).astype(jnp.int32) for ln in lengths[:-1])
+        summed, new_tan, new_rol, n_contacts, max_overlap = jax.lax.switch(
+            which, [functools.partial(pair_forces, ln) for ln in lengths])
     else:
-        new_tan = jnp.concatenate([blk[1] for blk in blocks], axis=1)
-        new_rol = jnp.concatenate([blk[2] for blk in blocks], axis=1)
-    n_contacts = sum(blk[3] for blk in blocks[1:]) + blocks[0][3]
-    max_overlap = jnp.max(jnp.stack([blk[4] for blk in blocks]))
+        summed, new_tan, new_rol, n_contacts, max_overlap = pair_forces(pb)
+    force, torque = summed[:, :3], summed[:, 3:]
 
     # ---- walls and bodies -------------------------------------------------------------------
     wall_f, wall_t, new_wt, new_wr, untested = [], [], [], [], []
