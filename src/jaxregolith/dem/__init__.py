@@ -16,6 +16,8 @@ Typical use::
     state = dem.init_state(parts, params, cfg, walls)
     result = dem.simulate(state, params, cfg, walls, n_steps=10_000, progress=True)
     # differentiable: dem.rollout(state, params, cfg, walls, n_steps, checkpoint_every=k)
+    # go on in other laws or another dtype, keeping the contact springs:
+    # state2 = dem.reconfigure(result.state, params2, cfg2, walls)
 
 Layouts: particle arrays are [N, 3] (user-facing); per-pair and per-wall-slot contact histories
 are stored component-first, [3, P] and [3, N, S], because the pair kernel works on structure-of-
@@ -40,7 +42,9 @@ Extension points (for the excavation test bed)
     receives. :class:`Plane` is implemented exactly this way; a triangle mesh with a prescribed
     rigid motion is a pytree whose ``contacts`` computes the closest point on (the nearest ``S``)
     triangles at time ``t`` -- keep the slot -> triangle assignment stable while a contact lasts,
-    or its tangential history is attributed to a different triangle.
+    or its tangential history is attributed to a different triangle. A :class:`Plane` with no
+    ``candidates`` of its own is tested only against the particles the engine lists near it,
+    with the pairs (:func:`neighbors.listed_walls`; ``make_config(wall_lists=False)``: all).
 (b) **Frozen particles.** ``Particles.mobile`` [N] bool: frozen particles are not integrated
     (position and velocity kept), get no gravity and no wall contacts, still exert contacts on
     mobile neighbours, and frozen--frozen pairs are never put in the pair list (nor do they
