@@ -295,15 +295,21 @@ def _derived(particles: Particles, params: DEMParams):
 def _pair_sum(f, tau_i, tau_j, i, j, n):
     """[N, 6] sums of (f, tau_i) over the pairs' i sides and (-f, tau_j) over their j sides.
 
-    One scatter of the [6, 2P] updates (both ends' columns side by side) into a component-first
-    [6, N + 1] buffer (padding slots add into column N). One scatter, not one per end: with
-    two, XLA fused the whole contact law into each scatter's update operand and so computed it
+    One scatter of the [2P, 6] update rows (both ends' rows one after the other) into an
+    [N + 1, 6] buffer (padding slots add into row N). One scatter, not one per end: with two,
+    XLA fused the whole contact law into each scatter's update operand and so computed it
     twice per step (profiled: 2 x 1.35 ms of a 4.8 ms float32 step on the benchmark bed; one
-    scatter made the step 23% faster).
+    scatter made the step 23% faster). The updates are materialised first
+    (``optimization_barrier``) and scattered as rows of 6 contiguous numbers: XLA's CPU
+    scatter is a loop over the update rows, and on the benchmark bed (2 cores, float32, 1000
+    steps, same process, bit-identical results) rows made the step 5-17% faster than the
+    component-first [6, N + 1] scatter (3.44-3.69e6 -> 3.83-4.02e6 particle-steps/s; a
+    scatter alone: 0.20 -> 0.15 ms for 17k rows, one core).
     """
-    upd = jnp.concatenate([jnp.concatenate([f, tau_i]), jnp.concatenate([-f, tau_j])], axis=1)
-    out = jnp.zeros((6, n + 1), f.dtype).at[:, jnp.concatenate([i, j])].add(upd)
-    return out[:, :n].T
+    upd = jnp.concatenate([jnp.concatenate([f, tau_i]), jnp.concatenate([-f, tau_j])], axis=1).T
+    upd = jax.lax.optimization_barrier(upd)
+    out = jnp.zeros((n + 1, 6), f.dtype).at[jnp.concatenate([i, j])].add(upd)
+    return out[:n]
 
 
 def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, params: DEMParams,
