@@ -14,3 +14,7 @@ CSV files.
 """
 
 __version__ = "0.1.0"
+
+from jaxregolith._xla import cpu_devices  # noqa: E402
+
+__all__ = ["cpu_devices", "__version__"]

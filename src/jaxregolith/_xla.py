@@ -29,7 +29,7 @@ import os
 
 import jax
 
-__all__ = ["compiler_options", "jit", "CPU_OPTIONS"]
+__all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_cores"]
 
 #: Options applied on the CPU backend.
 CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False}
@@ -78,3 +78,40 @@ def jit(fun=None, **kwargs):
     if fun is None:
         return lambda f: _LazyJit(f, kwargs)
     return _LazyJit(fun, kwargs)
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where the
+    platform has none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def cpu_devices(n: int | None = None) -> int:
+    """Ask JAX for ``n`` CPU devices (default: one per usable core); returns the number there is.
+
+    The DEM shares its particle--particle force loop over the local devices
+    (``DEMConfig.devices``), and XLA runs each device's share on its own thread: on the
+    2-core benchmark bed (``benchmarks/dem_throughput.py``) two devices made a float32 step
+    12-20% faster than one. This must run before JAX's first computation (it sets
+    ``jax_num_cpu_devices``); called later it changes nothing and returns the count already
+    fixed. The environment variable ``JAXREGOLITH_CPU_DEVICES=k`` overrides ``n``
+    (``=1`` keeps one device). The command line calls it first thing.
+    """
+    env = os.environ.get("JAXREGOLITH_CPU_DEVICES", "")
+    if env:
+        n = int(env)
+    elif n is None:
+        n = usable_cores()
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"n = {n!r} CPU devices: must be an integer >= 1")
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except RuntimeError:  # JAX has already started its backends: the count is fixed
+        pass
+    try:
+        return len(jax.devices("cpu"))
+    except RuntimeError:  # no CPU backend
+        return 0

@@ -51,6 +51,11 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    # one XLA host device per core, before JAX's first computation: the DEM shares its force
+    # loop over them (JAXREGOLITH_CPU_DEVICES=1 keeps one)
+    from jaxregolith._xla import cpu_devices
+
+    cpu_devices()
     try:
         return int(args.func(args) or 0)
     except (CLIError, ValueError, FileNotFoundError) as exc:

@@ -23,6 +23,13 @@ Layouts: particle arrays are [N, 3] (user-facing); per-pair and per-wall-slot co
 are stored component-first, [3, P] and [3, N, S], because the pair kernel works on structure-of-
 arrays vectors (see :mod:`.contact`).
 
+Several cores: ``jaxregolith.cpu_devices()`` before JAX's first computation makes one XLA host
+device per core (the command line does it), and :func:`make_config` then shares the
+particle--particle force loop of lists of at least ``neighbors.SHARD_MIN_SLOTS`` slots over them
+(``DEMConfig.devices``, :func:`pair_shards`; a ``shard_map`` whose force sums are added over the
+devices). Runs on different device counts agree to round-off, which a granular flow amplifies:
+``JAXREGOLITH_CPU_DEVICES=1`` reproduces a one-device run.
+
 Modules: :mod:`.materials` (parameters, Table 5 preset), :mod:`.contact` (pure pair laws),
 :mod:`.state`, :mod:`.neighbors` (cell list, half pair list, overflow), :mod:`.boundaries`
 (box, walls), :mod:`.integrate` (step, rollouts, driver, time step), :mod:`.validate`
@@ -72,6 +79,7 @@ from jaxregolith.dem.integrate import (
     load_state,
     reconfigure,
     make_config,
+    pair_shards,
     rayleigh_time,
     rollout,
     save_state,
@@ -90,7 +98,7 @@ from jaxregolith.dem.materials import (
     pair_material,
     table5_params,
 )
-from jaxregolith._xla import compiler_options
+from jaxregolith._xla import compiler_options, cpu_devices
 from jaxregolith.dem.state import DEMState, PairList, Particles, make_particles, mass_and_inertia, sort_by_cell
 
 __all__ = [
@@ -98,11 +106,13 @@ __all__ = [
     "Features", "contact_law",
     "DEFAULT_DT_FRACTION", "MAX_DT_FRACTION", "DEMConfig", "DEMDivergenceError",
     "SimulationResult", "StepOutput", "check_timestep", "compute_forces", "energy",
-    "hertz_contact_time", "init_state", "load_state", "make_config", "rayleigh_time",
+    "hertz_contact_time", "init_state", "load_state", "make_config", "pair_shards",
+    "rayleigh_time",
     "reconfigure", "rollout",
     "save_state", "simulate", "step", "suggest_timestep", "trace_count",
     "DEMParams", "Elastic", "Interaction", "PairMaterial", "WallMaterial", "effective_moduli",
     "pair_material", "table5_params",
     "DEMState", "PairList", "Particles", "make_particles", "mass_and_inertia", "sort_by_cell",
     "compiler_options",
+    "cpu_devices",
 ]

@@ -62,6 +62,7 @@ __all__ = [
     "suggest_timestep",
     "check_timestep",
     "DEFAULT_DT_FRACTION",
+    "pair_shards",
     "MAX_DT_FRACTION",
     "init_state",
     "reconfigure",
@@ -89,6 +90,8 @@ MAX_DT_FRACTION = 0.4
 #: threshold (the CPU-scale excavation's lists are 10-15k slots).
 PREFIX_MIN_SLOTS = 16384
 PREFIX_FRACTIONS = (0.82,)
+#: Name of the mesh axis the particle--particle force loop is shared over (``DEMConfig.devices``).
+PAIR_AXIS = "pairs"
 
 _TRACES = {"step": 0}
 
@@ -125,6 +128,11 @@ class DEMConfig:
         reach (:func:`neighbors.listed_walls`); False: every particle, every step.
       wall_range: largest gap at which a particle--wall contact acts [m] (the JKR range with
         cohesion, else 0); a wall's list holds the particles closer than skin + wall_range.
+      devices: how many of JAX's local devices share the particle--particle force loop
+        (:func:`pair_shards`): each computes the forces of a contiguous share of the pair
+        list's blocks and the sums are added over them (``jax.shard_map``, ``psum``); the
+        rest of the step is computed alike on each. On a CPU the devices are XLA host
+        devices, which :func:`jaxregolith.cpu_devices` makes, one per core.
     """
 
     dt: float
@@ -135,6 +143,7 @@ class DEMConfig:
     pair_blocks: int = 1
     wall_lists: bool = True
     wall_range: float = 0.0
+    devices: int = 1
 
     def __post_init__(self):
         for name in ("dt", "cutoff", "skin"):
@@ -150,6 +159,8 @@ class DEMConfig:
             raise ValueError(f"wall_range = {self.wall_range!r} must be a finite number >= 0 [m]")
         object.__setattr__(self, "wall_range", float(self.wall_range))
         object.__setattr__(self, "wall_lists", bool(self.wall_lists))
+        if not (isinstance(self.devices, int) and self.devices >= 1):
+            raise ValueError(f"devices = {self.devices!r} must be an integer >= 1")
         neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
 
     @property
@@ -164,7 +175,7 @@ class DEMConfig:
 
 def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
                 friction=True, damping=True, skin=None, check_dt=True,
-                pair_blocks=None, wall_lists=True) -> DEMConfig:
+                pair_blocks=None, wall_lists=True, devices=None) -> DEMConfig:
     """Build a :class:`DEMConfig` from concrete radii and parameters.
 
     The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
@@ -177,7 +188,10 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     blocks (:class:`DEMConfig`); default on a CPU backend 0, automatic (one block per
     ~6,400 pair slots, at most 4: :func:`neighbors.auto_blocks`), and 1 on an accelerator,
     where one large kernel is best. ``wall_lists``: plane walls test only the particles
-    within reach (:class:`DEMConfig`).
+    within reach (:class:`DEMConfig`). ``devices``: how many local devices share the
+    particle--particle force loop (:class:`DEMConfig`); default: all of a CPU backend's
+    devices (one unless the process asked XLA for more, :func:`jaxregolith.cpu_devices`), 1 on
+    an accelerator.
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
                         cohesion=cohesion)
@@ -207,8 +221,14 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     skin = 0.1 * r_max if skin is None else float(skin)
     if pair_blocks is None:
         pair_blocks = 0 if jax.default_backend() == "cpu" else 1
+    if devices is None:
+        devices = jax.local_device_count() if jax.default_backend() == "cpu" else 1
+    if not (isinstance(devices, int) and 1 <= devices <= jax.local_device_count()):
+        raise ValueError(f"devices = {devices!r} must be an integer from 1 to the "
+                         f"{jax.local_device_count()} local devices")
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
-                    pair_blocks=pair_blocks, wall_lists=wall_lists, wall_range=wall_range)
+                    pair_blocks=pair_blocks, wall_lists=wall_lists, wall_range=wall_range,
+                    devices=devices)
     if check_dt:
         check_timestep(dt, params, radius)
     return cfg
@@ -287,6 +307,21 @@ def check_timestep(dt, params: DEMParams, radius, max_fraction: float = MAX_DT_F
 # --------------------------------------------------------------------------------------------
 
 
+def pair_shards(config: DEMConfig, pairs) -> int:
+    """How many devices share this list's force loop: ``config.devices`` when they divide its
+    blocks (each device takes whole blocks) and it has at least
+    :data:`neighbors.SHARD_MIN_SLOTS` slots, else 1 (a small list is not shared)."""
+    d = config.devices
+    if d > 1 and pairs.blocks % d == 0 and pairs.capacity >= neighbors.SHARD_MIN_SLOTS:
+        return d
+    return 1
+
+
+@functools.cache
+def _pair_mesh(shards: int):
+    return jax.sharding.Mesh(np.array(jax.local_devices()[:shards]), (PAIR_AXIS,))
+
+
 def _derived(particles: Particles, params: DEMParams):
     m, inertia = mass_and_inertia(particles.radius, params.density)
     return m, inertia
@@ -339,8 +374,11 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     rolling_on = features.rolling != "none"
 
     # ---- particle--particle -----------------------------------------------------------------
-    def block_forces(i, j, xi, m_roll):
-        """[N, 6] force and torque sums of one block of pairs, its new histories and stats."""
+    def block_forces(i, j, xi, m_roll, pts):
+        """[N, 6] force and torque sums of one block of pairs, its new histories and stats.
+        ``pts``: the particle arrays and the pair material (arguments, not closed over, so
+        that they enter a ``shard_map`` as its inputs)."""
+        pos_t, vel_t, omega_t, radius, mass, mobile, mat = pts
         valid = i < n
         i_s = jnp.where(valid, i, 0)
         j_s = jnp.where(valid, j, 0)
@@ -382,18 +420,23 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
     # Block by block (the list's layout, PairList.blocks): the blocks are independent, and on a
     # CPU each block's working set stays in cache (neighbors.auto_blocks gives the measurements).
     mat = pair_material(params.particle, params.particle, params.pp)
-    nb = pairs.blocks
-    pb = pairs.capacity // nb
+    shards = pair_shards(config, pairs)
 
-    def pair_forces(length):
-        """The particle--particle sums over the first ``length`` slots of every block (the
-        later slots must be padding: their new histories are zero)."""
-        blocks = [block_forces(pairs.i[b * pb:b * pb + length], pairs.j[b * pb:b * pb + length],
-                               pairs.tangential[:, b * pb:b * pb + length],
-                               pairs.rolling[:, b * pb:b * pb + length]) for b in range(nb)]
-        summed = blocks[0][0]
-        for blk in blocks[1:]:
-            summed = summed + blk[0]
+    def pair_forces(length, i_all, j_all, tan_all, rol_all, pts, nb):
+        """The particle--particle sums over the first ``length`` slots of each of the ``nb``
+        blocks of these list arrays (the later slots must be padding: their new histories
+        are zero)."""
+        pb = i_all.shape[0] // nb
+        blocks = [block_forces(i_all[b * pb:b * pb + length], j_all[b * pb:b * pb + length],
+                               tan_all[:, b * pb:b * pb + length],
+                               rol_all[:, b * pb:b * pb + length], pts) for b in range(nb)]
+        # pairwise (b0 + b1) + (b2 + b3): the order a device share's sum and the psum over
+        # the shares give, so that a run over 2 devices is bit for bit the run over one
+        sums = [blk[0] for blk in blocks]
+        while len(sums) > 1:
+            sums = [sums[k] + sums[k + 1] if k + 1 < len(sums) else sums[k]
+                    for k in range(0, len(sums), 2)]
+        summed = sums[0]
         if length < pb:
             pad = jnp.zeros((3, pb - length), dtype)
             tan = [jnp.concatenate([blk[1], pad], axis=1) for blk in blocks]
@@ -406,19 +449,47 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
         max_overlap = jnp.max(jnp.stack([blk[4] for blk in blocks]))
         return summed, new_tan, new_rol, n_contacts, max_overlap
 
-    # Padding is most of the list's spare capacity (a list is allocated 25% larger than its
-    # need), and a padding slot costs what a pair does. In a large list a block's real pairs
-    # are a prefix of it (neighbors._block_layout), so only the shortest of PREFIX_FRACTIONS of
-    # every block that holds them is computed (a lax.switch between compiled lengths; the
-    # result is the same as over the whole list, bit for bit in the measurements).
-    lengths = sorted({min(pb, int(math.ceil(f * pb))) for f in PREFIX_FRACTIONS} | {pb})
-    if pairs.capacity >= PREFIX_MIN_SLOTS and len(lengths) > 1:
-        per_block = -(-jnp.sum(pairs.i < n, dtype=jnp.int32) // nb)  # real pairs per block
-        which = sum((per_block > ln).astype(jnp.int32) for ln in lengths[:-1])
-        summed, new_tan, new_rol, n_contacts, max_overlap = jax.lax.switch(
-            which, [functools.partial(pair_forces, ln) for ln in lengths])
+    def list_forces(i_all, j_all, tan_all, rol_all, pts):
+        """The sums over these list arrays (all of the list, or one device's share of it)."""
+        nb = pairs.blocks // shards
+        pb = i_all.shape[0] // nb
+        # Padding is most of the list's spare capacity (a list is allocated 25% larger than
+        # its need), and a padding slot costs what a pair does. In a large list a block's real
+        # pairs are a prefix of it (neighbors._block_layout), so only the shortest of
+        # PREFIX_FRACTIONS of every block that holds them is computed (a lax.switch between
+        # compiled lengths; the result is the same as over the whole list, bit for bit in the
+        # measurements).
+        lengths = sorted({min(pb, int(math.ceil(f * pb))) for f in PREFIX_FRACTIONS} | {pb})
+        args = (i_all, j_all, tan_all, rol_all, pts)
+        if pairs.capacity >= PREFIX_MIN_SLOTS and len(lengths) > 1:
+            per_block = -(-jnp.sum(i_all < n, dtype=jnp.int32) // nb)  # real pairs per block
+            which = sum((per_block > ln).astype(jnp.int32) for ln in lengths[:-1])
+            res = jax.lax.switch(
+                which, [functools.partial(pair_forces, ln, nb=nb) for ln in lengths], *args)
+        else:
+            res = pair_forces(pb, *args, nb=nb)
+        if shards == 1:
+            return res
+        summed, new_tan, new_rol, n_contacts, max_overlap = res
+        return (jax.lax.psum(summed, PAIR_AXIS), new_tan, new_rol,
+                jax.lax.psum(n_contacts, PAIR_AXIS),
+                # a diagnostic; pmax has no derivative rule
+                jax.lax.pmax(jax.lax.stop_gradient(max_overlap), PAIR_AXIS))
+
+    list_arrays = (pairs.i, pairs.j, pairs.tangential, pairs.rolling,
+                   (pos_t, vel_t, omega_t, radius, mass, mobile, mat))
+    if shards == 1:
+        summed, new_tan, new_rol, n_contacts, max_overlap = list_forces(*list_arrays)
     else:
-        summed, new_tan, new_rol, n_contacts, max_overlap = pair_forces(pb)
+        # Each of ``shards`` devices takes a contiguous share of the blocks; the force sums are
+        # added over the devices, the new histories stay with their device's share.
+        from jax.sharding import PartitionSpec as Pspec
+
+        rows, cols = Pspec(PAIR_AXIS), Pspec(None, PAIR_AXIS)
+        summed, new_tan, new_rol, n_contacts, max_overlap = jax.shard_map(
+            list_forces, mesh=_pair_mesh(shards), in_specs=(rows, rows, cols, cols, Pspec()),
+            out_specs=(Pspec(), cols, cols, Pspec(), Pspec()),
+        )(*list_arrays)
     force, torque = summed[:, :3], summed[:, 3:]
 
     # ---- walls and bodies -------------------------------------------------------------------
@@ -575,7 +646,7 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
     """
     pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
                                capacity=pair_capacity, cell_capacity=cell_capacity,
-                               blocks=config.pair_blocks or "auto",
+                               blocks=config.pair_blocks or "auto", devices=config.devices,
                                **_wall_args(config, walls, particles, wall_capacity=wall_capacity))
     n = particles.n
     dtype = particles.pos.dtype
@@ -593,7 +664,7 @@ def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=())
     p = state.particles
     t = float(state.step) * config.dt
     pairs = neighbors.allocate(p.pos, p.mobile, config.box, config.list_cutoff, old=state.pairs,
-                               blocks=config.pair_blocks or "auto",
+                               blocks=config.pair_blocks or "auto", devices=config.devices,
                                **_wall_args(config, walls, p, t=t))
     walls = tuple(walls)
     if len(state.wall_tangential) != len(walls):

@@ -436,27 +436,39 @@ _wall_count_jit = _xla.jit(
     static_argnums=(5,))
 
 
-def auto_blocks(capacity: int) -> int:
-    """Pair-list blocks for a CPU: one per ~6,400 slots, from 1 to 4.
+#: Lists of fewer slots are not shared over devices (``DEMConfig.devices``): their force loop
+#: is too short to pay for the devices' synchronisation (an all-reduce of the [N, 6] sums).
+SHARD_MIN_SLOTS = 8192
+
+
+def auto_blocks(capacity: int, devices: int = 1) -> int:
+    """Pair-list blocks for a CPU: one per ~6,400 slots, from 1 to 4; with ``devices`` > 1
+    and at least :data:`SHARD_MIN_SLOTS` slots, rounded up to a multiple of ``devices`` (each
+    device takes whole blocks).
 
     Measured on the benchmark bed (25.5k slots, one core): 4 blocks made the float32 step 14%
     and the float64 step 27% faster than 1 (2 blocks: 12%; 8 blocks: slower again); on a
     1,000-sphere bed (1.4k slots) 4 blocks made a reverse-mode rollout 20% slower.
     """
-    return int(min(4, max(1, round(capacity / 6400))))
+    blocks = int(min(4, max(1, round(capacity / 6400))))
+    if devices > 1 and capacity >= SHARD_MIN_SLOTS:
+        blocks = -(-blocks // devices) * devices
+    return blocks
 
 
 def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None = None,
              capacity: int | None = None, cell_capacity: int | None = None,
              growth: float = 1.25, blocks: int | None = None, walls=(), radius=None,
-             t=0.0, wall_margin: float = 0.0, wall_capacity: tuple | None = None) -> PairList:
+             t=0.0, wall_margin: float = 0.0, wall_capacity: tuple | None = None,
+             devices: int = 1) -> PairList:
     """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25).
     A given capacity is used as is, rounded up to a multiple of ``blocks`` (a too-small one
     overflows at the first build and the driver grows it). ``blocks``: how many blocks the
     force loop splits the pairs into (default: ``old``'s, else 1; ``"auto"``:
-    :func:`auto_blocks` of the capacity; see :func:`jaxregolith.dem.make_config`).
+    :func:`auto_blocks` of the capacity, for ``devices`` sharing the force loop; see
+    :func:`jaxregolith.dem.make_config`).
 
     ``walls``: the scene's walls; those :func:`listed_walls` picks get a list of the particles
     within ``wall_margin`` [m] of them at time ``t`` (needs ``radius``), with capacities
@@ -475,7 +487,7 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
         cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity)
         capacity = max(16, int(math.ceil(int(cnt) * growth)))
     if blocks == "auto":
-        blocks = auto_blocks(int(capacity))
+        blocks = auto_blocks(int(capacity), devices)
     if not (isinstance(blocks, int) and blocks >= 1):
         raise ValueError(f"blocks = {blocks!r} must be an integer >= 1 or 'auto'")
     capacity = -(-int(capacity) // blocks) * blocks

@@ -40,6 +40,10 @@ def _pin_worker(cpu_queue):
     cpus = cpu_queue.get()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, cpus)
+    # one XLA host device per CPU of this worker's set (one device on a single CPU)
+    from jaxregolith._xla import cpu_devices
+
+    cpu_devices(len(cpus))
 
 
 def _run_case(args):
