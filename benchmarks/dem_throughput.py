@@ -8,8 +8,10 @@ same 3.5 mm simple-cubic lattice with random horizontal velocities, settled for 
 with the scene's parameters (float64). Each variant continues that state, contact histories
 included, in its own dtype and laws: --relax-steps untimed steps, then 5000 timed steps.
 
-Variants timed, float32 and float64: the scene as given (CDT, no JKR); no rolling friction; CDT
-with JKR (Gamma = 0.1 J/m^2). Reverse mode: gradient of a loss after a 1000-step rollout of a
+Variants timed, float32 and float64: the scene as given (CDT, no JKR); the same on one device
+(``scene1``); no rolling friction; CDT with JKR (Gamma = 0.1 J/m^2). The particle--particle force
+loop is shared over ``--devices`` XLA host devices (default: one per usable core,
+``jaxregolith.cpu_devices``; ``DEMConfig.devices``). Reverse mode: gradient of a loss after a 1000-step rollout of a
 smaller settled bed w.r.t. all parameters, with and without chunk checkpointing; peak memory
 is XLA's compiled temp allocation for the gradient (plus arguments and outputs).
 
@@ -31,6 +33,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import jaxregolith  # noqa: E402
 from jaxregolith import dem  # noqa: E402
 import jaxregolith.dem.neighbors  # noqa: E402,F401
 from jaxregolith.dem.integrate import _rollout_jit  # noqa: E402
@@ -105,14 +108,14 @@ def cast_state(state, dtype):
         lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, state)
 
 
-def time_forward(settled, dtype, rolling, cohesion, steps, relax_steps):
+def time_forward(settled, dtype, rolling, cohesion, steps, relax_steps, devices=None):
     """Continue the settled state in ``dtype`` with the variant's laws: ``relax_steps`` untimed
     (the variant's own histories form; it also compiles), then ``steps`` timed."""
     gamma = 0.1 if cohesion == "jkr" else 0.0
     params = scene_params(dtype, gamma=gamma)
     st = cast_state(settled, dtype)
     cfg = dem.make_config(DT, box_for(), np.asarray(st.particles.radius, np.float64),
-                          params, rolling=rolling, cohesion=cohesion)
+                          params, rolling=rolling, cohesion=cohesion, devices=devices)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.reconfigure(st, params, cfg, walls)
     if relax_steps:
@@ -144,7 +147,8 @@ def time_forward(settled, dtype, rolling, cohesion, steps, relax_steps):
     return dict(dtype=jnp.dtype(dtype).name, rolling=rolling, cohesion=cohesion, steps=steps,
                 seconds=wall, cpu_seconds=cpu, particle_steps_per_s=rate, pairs=int(s.pairs.capacity),
                 pairs_needed=int(s.pairs.needed), floor_list=list(s.pairs.wall_capacity),
-                rebuilds=int(s.pairs.n_builds - state.pairs.n_builds))
+                rebuilds=int(s.pairs.n_builds - state.pairs.n_builds), devices=cfg.devices,
+                shards=dem.pair_shards(cfg, s.pairs))
 
 
 def reverse_mode(n, steps, chunk, side):
@@ -203,10 +207,13 @@ def main(argv=None):
     ap.add_argument("--skip-reverse", action="store_true")
     ap.add_argument("--bed-cache", metavar="PATH",
                     help="reuse/save the settled state here (dem.save_state)")
-    ap.add_argument("--variants", default="scene,norolling,jkr")
+    ap.add_argument("--variants", default="scene,scene1,norolling,jkr")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="XLA host devices to share the force loop over (default: one per core)")
     args = ap.parse_args(argv)
+    n_dev = jaxregolith.cpu_devices(args.devices)  # before JAX's first computation
 
-    print(f"jax {jax.__version__}, devices {jax.devices()}, cpu count {os.cpu_count()}")
+    print(f"jax {jax.__version__}, {n_dev} devices {jax.devices()}, cpu count {os.cpu_count()}")
     cache = args.bed_cache
     if cache and os.path.exists(cache):
         settled = dem.load_state(cache)
@@ -215,21 +222,24 @@ def main(argv=None):
         settled = settle(args.n, args.settle_steps)
         if cache:
             dem.save_state(cache, settled)
-    variants = {"scene": ("cdt", "none"), "norolling": ("none", "none"), "jkr": ("cdt", "jkr")}
+    variants = {"scene": ("cdt", "none", None), "scene1": ("cdt", "none", 1),
+                "norolling": ("none", "none", None), "jkr": ("cdt", "jkr", None)}
     rows = []
-    print(f"{'dtype':<8} {'rolling':<8} {'cohesion':<9} {'particle-steps/s':>17} {'s':>8} {'pairs':>7}")
+    print(f"{'dtype':<8} {'rolling':<8} {'cohesion':<9} {'devices':>7} {'particle-steps/s':>17} "
+          f"{'s':>8} {'pairs':>7}")
     for dtype in (jnp.float32, jnp.float64):
         for v in args.variants.split(","):
-            rolling, cohesion = variants[v]
+            rolling, cohesion, devices = variants[v]
             r = time_forward(settled, dtype, rolling, cohesion, args.timed_steps,
-                             args.relax_steps)
+                             args.relax_steps, devices)
             r["variant"] = v
             rows.append(r)
-            print(f"{r['dtype']:<8} {rolling:<8} {cohesion:<9} {r['particle_steps_per_s']:>17.3e} "
+            print(f"{r['dtype']:<8} {rolling:<8} {cohesion:<9} {r['shards']:>7d} "
+                  f"{r['particle_steps_per_s']:>17.3e} "
                   f"{r['seconds']:>8.2f} {r['pairs']:>7d}", flush=True)
     result = {"n_particles": args.n, "timed_steps": args.timed_steps,
               "settle_steps": args.settle_steps,
-              "relax_steps": args.relax_steps, "forward": rows}
+              "relax_steps": args.relax_steps, "devices": n_dev, "forward": rows}
     for r in rows:
         if r["variant"] == "scene":
             result[f"particle_steps_per_s_{'f32' if r['dtype'] == 'float32' else 'f64'}"] = \

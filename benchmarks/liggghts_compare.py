@@ -36,6 +36,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import jaxregolith  # noqa: E402
 from jaxregolith import dem  # noqa: E402
 from jaxregolith.dem import validate as dval  # noqa: E402
 
@@ -165,7 +166,8 @@ def liggghts_bed(settle_steps: int, timed_steps: int) -> dict:
 
 
 def jaxregolith_bed(settle_steps: int, timed_steps: int) -> dict:
-    """The same lattice and the same protocol in jaxregolith (float64)."""
+    """The same lattice and the same protocol in jaxregolith (float64, particles in lattice
+    order; ``dem_throughput.py`` times float32 and float64 on a cell-sorted copy)."""
     spacing = 0.0035
     g = np.stack(np.meshgrid(np.arange(20), np.arange(20), np.arange(25), indexing="ij"), -1)
     pos = (g.reshape(-1, 3) + 0.5) * spacing
@@ -183,7 +185,9 @@ def jaxregolith_bed(settle_steps: int, timed_steps: int) -> dict:
     state = dem.init_state(parts, params, cfg, walls)
     res = dem.simulate(state, params, cfg, walls, settle_steps)
     state = res.state
-    dem.simulate(state, params, cfg, walls, 100)  # compile the timed shape
+    # compile the timed chunk's shape first (simulate runs chunks of 1000 steps; warming up
+    # with a shorter run compiled another shape and put the 1000-step compile in the timing)
+    dem.simulate(state, params, cfg, walls, min(timed_steps, 1000))
     t0 = time.perf_counter()
     res = dem.simulate(state, params, cfg, walls, timed_steps)
     jax.block_until_ready(res.state.particles.pos)
@@ -202,7 +206,10 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-bed", action="store_true", help="only the impact cases")
     ap.add_argument("--settle-steps", type=int, default=20_000)
     ap.add_argument("--timed-steps", type=int, default=5_000)
+    ap.add_argument("--devices", type=int, default=None,
+                    help="XLA host devices for jaxregolith's force loop (default: one per core)")
     args = ap.parse_args(argv)
+    jaxregolith.cpu_devices(args.devices)  # before JAX's first computation
     if shutil.which("liggghts") is None:
         print("LIGGGHTS is not installed (apt-get install liggghts); nothing to compare against")
         return 2
