@@ -73,6 +73,25 @@ def test_too_small_capacity_gives_same_trajectory(reference_run):
                                rtol=0, atol=1e-6 * abs(weight))
 
 
+@pytest.mark.slow
+def test_grown_list_gets_the_blocks_of_its_new_capacity(reference_run, monkeypatch):
+    # A list allocated small (a bed poured from a sparse lattice) used to keep its one block
+    # when simulate grew it. With automatic blocks (pair_blocks=0) the grown list is laid out
+    # for its new capacity: here auto_blocks gives 1 block under 20 slots and 2 above.
+    from jaxregolith.dem import neighbors
+
+    monkeypatch.setattr(neighbors, "auto_blocks", lambda cap, devices=1: 1 if cap < 20 else 2)
+    ref, _ = reference_run
+    state, params, cfg, walls = _scene(pair_blocks=0, pair_capacity=2, cell_capacity=12)
+    assert state.pairs.blocks == 1 and bool(state.pairs.overflow)
+    res = dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK, growth=2.0)
+    assert res.reallocations >= 1
+    assert res.state.pairs.capacity >= 20 and res.state.pairs.blocks == 2
+    for a, b, scale in ((res.state.particles.pos, ref.state.particles.pos, SIDE),
+                        (res.state.particles.vel, ref.state.particles.vel, 0.3)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-8 * scale)
+
+
 def test_history_follows_pairs_across_rebuilds(reference_run):
     # a tiny skin rebuilds the list almost every step; the trajectory must not change
     ref, _ = reference_run

@@ -820,9 +820,13 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
                                    t=float(state.step) * config.dt, wall_capacity=wcap)
                 if not any(wcap):
                     wargs = {}
+                # the blocks are chosen again for the grown capacity (a bed poured from a
+                # sparse lattice started with a list of one block, and kept it)
                 pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
                                            config.box, config.list_cutoff, old=state.pairs,
-                                           capacity=cap, cell_capacity=ccap, **wargs)
+                                           capacity=cap, cell_capacity=ccap,
+                                           blocks=config.pair_blocks or "auto",
+                                           devices=config.devices, **wargs)
                 state = replace(state, pairs=pairs)
                 continue  # redo this chunk from its start state
             bad = int(new.bad_step)
