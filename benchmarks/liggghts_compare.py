@@ -166,8 +166,8 @@ def liggghts_bed(settle_steps: int, timed_steps: int) -> dict:
 
 
 def jaxregolith_bed(settle_steps: int, timed_steps: int) -> dict:
-    """The same lattice and the same protocol in jaxregolith (float64, particles in lattice
-    order; ``dem_throughput.py`` times float32 and float64 on a cell-sorted copy)."""
+    """The same lattice and the same protocol in jaxregolith (float64; particles sorted by cell,
+    as in ``dem_throughput.py``, which times float32 and float64 on this bed)."""
     spacing = 0.0035
     g = np.stack(np.meshgrid(np.arange(20), np.arange(20), np.arange(25), indexing="ij"), -1)
     pos = (g.reshape(-1, 3) + 0.5) * spacing
@@ -180,6 +180,7 @@ def jaxregolith_bed(settle_steps: int, timed_steps: int) -> dict:
                            (0.0, 0.0, -9.81)).astype(jnp.float64)
     parts = dem.make_particles(jnp.asarray(pos), R, vel=jnp.asarray(vel))
     box = dem.Box(lo=(0.0, 0.0, 0.0), hi=(0.07, 0.07, 0.1), periodic=(True, True, False))
+    parts, _ = dem.sort_by_cell(parts, box, 2 * R * 1.1)  # memory locality, as dem_throughput
     cfg = dem.make_config(1.5e-5, box, parts.radius, params, rolling="cdt")
     walls = (dem.floor(0.0),)
     state = dem.init_state(parts, params, cfg, walls)
@@ -192,11 +193,17 @@ def jaxregolith_bed(settle_steps: int, timed_steps: int) -> dict:
     res = dem.simulate(state, params, cfg, walls, timed_steps)
     jax.block_until_ready(res.state.particles.pos)
     wall = time.perf_counter() - t0
+    if res.reallocations:
+        print(f"  (jaxregolith's pair list was grown {res.reallocations} times during the timed "
+              "run: its recompiles are in the time)")
     z = np.asarray(res.state.particles.pos)[:, 2]
     return {
         "particle_steps_per_s": pos.shape[0] * timed_steps / wall,
         "solid_fraction": solid_fraction(z, R, 0.07 * 0.07),
         "particles": int(pos.shape[0]),
+        "reallocations_timed": int(res.reallocations),
+        "pair_blocks": int(res.state.pairs.blocks),
+        "shards": int(dem.pair_shards(cfg, res.state.pairs)),
     }
 
 
