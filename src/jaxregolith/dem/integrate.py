@@ -431,7 +431,8 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
                                tan_all[:, b * pb:b * pb + length],
                                rol_all[:, b * pb:b * pb + length], pts) for b in range(nb)]
         # pairwise (b0 + b1) + (b2 + b3): the order a device share's sum and the psum over
-        # the shares give, so that a run over 2 devices is bit for bit the run over one
+        # the shares give, so that runs over 1 and 2 devices add in the same order (they agree
+        # to the last bits; XLA may still contract the two programs' arithmetic differently)
         sums = [blk[0] for blk in blocks]
         while len(sums) > 1:
             sums = [sums[k] + sums[k + 1] if k + 1 < len(sums) else sums[k]
