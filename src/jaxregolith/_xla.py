@@ -94,19 +94,24 @@ def cpu_devices(n: int | None = None) -> int:
 
     The DEM shares its particle--particle force loop over the local devices
     (``DEMConfig.devices``), and XLA runs each device's share on its own thread: on the
-    2-core benchmark bed (``benchmarks/dem_throughput.py``) two devices made a float32 step
-    12-20% faster than one. This must run before JAX's first computation (it sets
+    2-core benchmark bed (``benchmarks/dem_throughput.py``, three runs) two devices made a
+    float32 step 5-28% faster than one. This must run before JAX's first computation (it sets
     ``jax_num_cpu_devices``); called later it changes nothing and returns the count already
     fixed. The environment variable ``JAXREGOLITH_CPU_DEVICES=k`` overrides ``n``
     (``=1`` keeps one device). The command line calls it first thing.
     """
     env = os.environ.get("JAXREGOLITH_CPU_DEVICES", "")
     if env:
-        n = int(env)
+        try:
+            n = int(env)
+        except ValueError:
+            raise ValueError(f"JAXREGOLITH_CPU_DEVICES = {env!r} must be an integer >= 1 "
+                             "(the number of XLA CPU devices; 1 keeps one)") from None
     elif n is None:
         n = usable_cores()
     if not (isinstance(n, int) and n >= 1):
-        raise ValueError(f"n = {n!r} CPU devices: must be an integer >= 1")
+        raise ValueError(f"n = {n!r} CPU devices: must be an integer >= 1 "
+                         "(from JAXREGOLITH_CPU_DEVICES where it is set)")
     try:
         jax.config.update("jax_num_cpu_devices", n)
     except RuntimeError:  # JAX has already started its backends: the count is fixed

@@ -167,3 +167,19 @@ def test_gradients_through_two_devices_equal_one_device(result):
     assert all(abs(a) > 0 for a in g1), g1
     for a, b in zip(g1, g2):
         assert abs(a - b) <= 1e-9 * abs(a) + 1e-15, (g1, g2)
+
+
+def test_cpu_devices_rejects_a_bad_count(monkeypatch):
+    import jaxregolith
+
+    monkeypatch.setenv("JAXREGOLITH_CPU_DEVICES", "abc")
+    with pytest.raises(ValueError, match="JAXREGOLITH_CPU_DEVICES = 'abc'"):
+        jaxregolith.cpu_devices()
+    monkeypatch.setenv("JAXREGOLITH_CPU_DEVICES", "0")
+    with pytest.raises(ValueError, match="n = 0 CPU devices"):
+        jaxregolith.cpu_devices()
+    # once JAX has started (the test session keeps one device) the count is fixed
+    monkeypatch.delenv("JAXREGOLITH_CPU_DEVICES")
+    import jax
+
+    assert jaxregolith.cpu_devices(2) == len(jax.devices("cpu"))
