@@ -10,6 +10,7 @@ import math
 
 import jax
 import numpy as np
+from jaxregolith.errors import InputError
 
 
 def is_concrete(x) -> bool:
@@ -45,7 +46,7 @@ def check_range(
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
         u = f" {unit}" if unit else ""
-        raise ValueError(
+        raise InputError(
             f"{name} = {conv(offending):g}{u} is outside the valid range "
             f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
         )

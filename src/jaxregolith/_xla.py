@@ -28,6 +28,7 @@ import functools
 import os
 
 import jax
+from jaxregolith.errors import InputError
 
 __all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_cores"]
 
@@ -105,12 +106,12 @@ def cpu_devices(n: int | None = None) -> int:
         try:
             n = int(env)
         except ValueError:
-            raise ValueError(f"JAXREGOLITH_CPU_DEVICES = {env!r} must be an integer >= 1 "
+            raise InputError(f"JAXREGOLITH_CPU_DEVICES = {env!r} must be an integer >= 1 "
                              "(the number of XLA CPU devices; 1 keeps one)") from None
     elif n is None:
         n = usable_cores()
     if not (isinstance(n, int) and n >= 1):
-        raise ValueError(f"n = {n!r} CPU devices: must be an integer >= 1 "
+        raise InputError(f"n = {n!r} CPU devices: must be an integer >= 1 "
                          "(from JAXREGOLITH_CPU_DEVICES where it is set)")
     try:
         jax.config.update("jax_num_cpu_devices", n)

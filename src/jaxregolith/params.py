@@ -26,6 +26,7 @@ import jax.numpy as jnp
 
 from jaxregolith._data import data_path
 from jaxregolith._validate import check_range, check_range_deg
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Soil",
@@ -175,7 +176,7 @@ def soil_preset(name: str, dtype=None) -> Soil:
     Adhesion and surcharge: 0 (not given).
     """
     if name not in SOIL_PRESETS:
-        raise ValueError(f"unknown soil preset {name!r}; choose one of {', '.join(SOIL_PRESETS)}")
+        raise InputError(f"unknown soil preset {name!r}; choose one of {', '.join(SOIL_PRESETS)}")
     dens = _row("table2_bulk_density", name)
     shear = _row("table3_direct_shear", name)
     soil = Soil(
@@ -205,7 +206,7 @@ def gravity_preset(name: str) -> float:
         return _table1("earth_gravity")
     if name == "moon":
         return _table1("lunar_gravity")
-    raise ValueError(f"unknown gravity preset {name!r}; choose earth, moon or a value in m/s^2")
+    raise InputError(f"unknown gravity preset {name!r}; choose earth, moon or a value in m/s^2")
 
 
 def resolve_gravity(spec: str | float) -> float:
@@ -219,7 +220,7 @@ def resolve_gravity(spec: str | float) -> float:
         try:
             value = float(key)
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"gravity {spec!r} is neither a preset (earth, moon) nor a number in m/s^2"
             ) from None
     check_range("gravity", value, 0.0, 100.0, unit="m/s^2")

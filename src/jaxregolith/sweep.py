@@ -36,6 +36,7 @@ import numpy as np
 from jaxregolith.excavation import ModelConfig, Response, Summary, summarize, torque_curve
 from jaxregolith.excavation.curve import DEFAULT_POINTS
 from jaxregolith.params import Operation, Soil, Tool
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Cases",
@@ -106,7 +107,7 @@ def stack(sets: Sequence[tuple[Soil, Tool, Operation]], dtype=None) -> Cases:
 
     ``dtype``: the batch's float dtype (default: the inputs' common dtype)."""
     if not sets:
-        raise ValueError("a sweep needs at least one parameter set (got an empty list)")
+        raise InputError("a sweep needs at least one parameter set (got an empty list)")
     dtype = dtype or _dtype_of(*sets)
     soils, tools, ops = zip(*sets)
 
@@ -142,17 +143,17 @@ def grid(
     """
     unknown = sorted(set(axes) - set(GRID_AXES))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown sweep axis {unknown[0]!r}; choose from {', '.join(GRID_AXES)}"
         )
     soils = [soil] if isinstance(soil, Soil) else list(soil)
     if not soils:
-        raise ValueError("a sweep needs at least one soil")
+        raise InputError("a sweep needs at least one soil")
     values = {}
     for name, v in axes.items():
         arr = np.asarray(v, dtype=np.float64).reshape(-1)
         if arr.size == 0:
-            raise ValueError(f"sweep axis {name!r} has no values")
+            raise InputError(f"sweep axis {name!r} has no values")
         values[name] = arr
     sets = []
     for s in soils:
@@ -249,7 +250,7 @@ def evaluate(
     from jaxregolith.excavation import check_inputs
 
     if n_points < 2:
-        raise ValueError(f"n_points = {n_points} is outside the valid range [2, inf)")
+        raise InputError(f"n_points = {n_points} is outside the valid range [2, inf)")
     if check:
         check_inputs(config, cases.soil, cases.tool, cases.operation)
     if mesh is None and not shard:

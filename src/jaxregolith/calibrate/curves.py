@@ -25,6 +25,7 @@ import numpy as np
 from jaxregolith import params
 from jaxregolith.excavation import kinematics
 from jaxregolith.io.torque_csv import TorqueCurveFile, read_torque_csv
+from jaxregolith.errors import InputError
 
 __all__ = [
     "TorqueCurve",
@@ -74,16 +75,16 @@ class TorqueCurve:
         theta = np.asarray(self.theta, np.float64)
         torque = np.asarray(self.torque, np.float64)
         if theta.ndim != 1 or theta.shape != torque.shape:
-            raise ValueError(
+            raise InputError(
                 f"curve {self.label!r}: theta and torque must be 1-D of one length, got shapes "
                 f"{theta.shape} and {torque.shape}"
             )
         if theta.size == 0:
-            raise ValueError(f"curve {self.label!r} has no samples")
+            raise InputError(f"curve {self.label!r} has no samples")
         for name, arr in (("theta", theta), ("torque", torque)):
             if not np.all(np.isfinite(arr)):
                 i = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise ValueError(f"curve {self.label!r}: {name}[{i}] = {arr[i]} is not finite")
+                raise InputError(f"curve {self.label!r}: {name}[{i}] = {arr[i]} is not finite")
         object.__setattr__(self, "theta", theta)
         object.__setattr__(self, "torque", torque)
         params.Operation(self.entry_angle, self.angular_speed, self.gravity).validate()
@@ -135,7 +136,7 @@ def curve_from_file(f: TorqueCurveFile, label: str | None = None) -> TorqueCurve
             source=f.text.get("source", ""),
         )
     except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        raise InputError(f"{where}: {exc}") from None
 
 
 def load_curves(paths: Sequence[str | Path]) -> list[TorqueCurve]:
@@ -145,7 +146,7 @@ def load_curves(paths: Sequence[str | Path]) -> list[TorqueCurve]:
     file, line and column of anything malformed, and ``ValueError`` if no path is given.
     """
     if len(paths) == 0:
-        raise ValueError("no torque-curve files given")
+        raise InputError("no torque-curve files given")
     return [curve_from_file(read_torque_csv(p)) for p in paths]
 
 
@@ -212,12 +213,12 @@ def stack_curves(curves: Sequence[TorqueCurve], pad_to: int | None = None, dtype
     it must be at least the longest curve.
     """
     if len(curves) == 0:
-        raise ValueError("no torque curves to fit")
+        raise InputError("no torque curves to fit")
     dtype = dtype or _f64()
     n_max = max(c.n for c in curves)
     if pad_to is not None:
         if pad_to < n_max:
-            raise ValueError(f"pad_to = {pad_to} is outside the valid range [{n_max}, inf)")
+            raise InputError(f"pad_to = {pad_to} is outside the valid range [{n_max}, inf)")
         n_max = pad_to
     m = len(curves)
     theta = np.zeros((m, n_max))

@@ -52,6 +52,7 @@ from jaxregolith.calibrate.uncertainty import (
     gauss_newton,
 )
 from jaxregolith.excavation import ModelConfig, response
+from jaxregolith.errors import InputError
 
 __all__ = [
     "FitArrays",
@@ -442,14 +443,14 @@ def fit(
       identifiability warnings.
     """
     if solver not in solvers.SOLVERS:
-        raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(solvers.SOLVERS)}")
+        raise InputError(f"unknown solver {solver!r}; choose one of {', '.join(solvers.SOLVERS)}")
     curves = list(curves)
     if not curves:
-        raise ValueError("no torque curves to fit")
+        raise InputError("no torque curves to fit")
     spec, problem = make_problem(curves, free, config, fixed, bounds)
     n_total = sum(c.n for c in curves)
     if n_total <= spec.k:
-        raise ValueError(
+        raise InputError(
             f"{n_total} samples cannot determine {spec.k} parameters (need more than {spec.k})"
         )
     stacked = stack_curves(curves, pad_to=pad_to)
@@ -525,7 +526,7 @@ def profile(
     are refitted at every grid value (vmapped LM, warm-started from the estimate).
     """
     if name not in result.names:
-        raise ValueError(f"{name!r} was not fitted (fitted: {', '.join(result.names)})")
+        raise InputError(f"{name!r} was not fitted (fitted: {', '.join(result.names)})")
     j = result.names.index(name)
     lo, hi = float(result.problem.lo[j]), float(result.problem.hi[j])
     width = hi - lo
@@ -622,7 +623,7 @@ def predict(
     """The fitted model's torque curve at another gravity (``'moon'``, ``'earth'`` or m/s^2)
     and/or entry angle [deg], with a ``level`` confidence band (delta method)."""
     if not 0.0 < level < 1.0:
-        raise ValueError(f"level = {level} is outside the valid range (0, 1)")
+        raise InputError(f"level = {level} is outside the valid range (0, 1)")
     ref = result.source_curves[0]
     g = ref.gravity if gravity is None else params.resolve_gravity(gravity)
     alpha = ref.entry_angle if entry_angle_deg is None else math.radians(entry_angle_deg)

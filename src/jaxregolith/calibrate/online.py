@@ -43,6 +43,7 @@ from jaxregolith import params
 from jaxregolith.calibrate.curves import CurveSet
 from jaxregolith.calibrate.problem import FitSpec, Problem, soil_of, to_physical, to_unconstrained
 from jaxregolith.excavation import response
+from jaxregolith.errors import InputError
 
 __all__ = [
     "OnlineState",
@@ -97,7 +98,7 @@ def online_init(spec: FitSpec, problem: Problem, prior_mean=None, prior_std_u: f
     else:
         u0 = to_unconstrained(jnp.asarray(prior_mean, dt), problem.lo, problem.hi)
     if not prior_std_u > 0:
-        raise ValueError(f"prior_std_u = {prior_std_u} is outside the valid range (0, inf)")
+        raise InputError(f"prior_std_u = {prior_std_u} is outside the valid range (0, inf)")
     return OnlineState(
         u=u0,
         cov=jnp.eye(spec.k, dtype=dt) * prior_std_u**2,
@@ -153,7 +154,7 @@ def online_update(
 ) -> OnlineState:
     """Fold one torque sample into the belief (iterated EKF, ``n_iter`` Gauss-Newton steps)."""
     if n_iter < 1:
-        raise ValueError(f"n_iter = {n_iter} is outside the valid range [1, inf)")
+        raise InputError(f"n_iter = {n_iter} is outside the valid range [1, inf)")
     return _update(spec, n_iter, problem, state, sample, noise_std, process_std)
 
 
@@ -226,7 +227,7 @@ def _require_separable(spec):
     from jaxregolith.calibrate.problem import separable_depth_law
 
     if not separable_depth_law(spec.config):
-        raise ValueError(
+        raise InputError(
             "recursive (sufficient-statistics) estimation needs a model whose torque is "
             "T1 d^2 + T2 d along the sweep: model 'paper' with rake_law 'entry' and failure_angle "
             f"'paper' or 'passive' (got {spec.config}); use online_update (EKF) instead"

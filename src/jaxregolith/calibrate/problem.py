@@ -31,6 +31,7 @@ from jaxregolith.excavation import ModelConfig, paper, response
 from jaxregolith.excavation.failure_angle import rule_angle
 from jaxregolith.excavation._safe import ANGLE_MARGIN
 from jaxregolith.calibrate.curves import CurveSet, TorqueCurve
+from jaxregolith.errors import InputError
 
 __all__ = [
     "PARAMETERS",
@@ -83,12 +84,12 @@ def parse_free(free: str | Sequence[str]) -> tuple[str, ...]:
     names = [s.strip() for s in free.split(",")] if isinstance(free, str) else list(free)
     names = [n for n in names if n]
     if not names:
-        raise ValueError(f"no parameter to fit; choose a subset of {', '.join(PARAMETERS)}")
+        raise InputError(f"no parameter to fit; choose a subset of {', '.join(PARAMETERS)}")
     for n in names:
         if n not in PARAMETERS:
-            raise ValueError(f"unknown parameter {n!r}; choose a subset of {', '.join(PARAMETERS)}")
+            raise InputError(f"unknown parameter {n!r}; choose a subset of {', '.join(PARAMETERS)}")
     if len(set(names)) != len(names):
-        raise ValueError(f"parameter listed twice in {', '.join(names)}")
+        raise InputError(f"parameter listed twice in {', '.join(names)}")
     return tuple(n for n in PARAMETERS if n in names)
 
 
@@ -103,7 +104,7 @@ class FitSpec:
         # An empty selection is allowed here (a profile of a one-parameter fit evaluates the cost
         # with nothing free); user input goes through parse_free, which rejects it.
         if self.free and parse_free(self.free) != tuple(self.free):
-            raise ValueError(f"free parameters must be in the order {PARAMETERS}, got {self.free}")
+            raise InputError(f"free parameters must be in the order {PARAMETERS}, got {self.free}")
 
     @property
     def k(self) -> int:
@@ -167,7 +168,7 @@ def make_problem(
     dtype = dtype or jax.dtypes.canonicalize_dtype(jnp.float64)
     deltas = {round(c.external_friction_angle, 12) for c in curves}
     if len(deltas) != 1:
-        raise ValueError(
+        raise InputError(
             "the curves state different soil-tool friction angles "
             f"({', '.join(f'{math.degrees(d):g}' for d in sorted(deltas))} deg); one fit is one soil"
         )
@@ -185,7 +186,7 @@ def make_problem(
     allowed_fixed = set(PARAMETERS) | {"adhesion", "surcharge"}
     for name, value in (fixed or {}).items():
         if name not in allowed_fixed:
-            raise ValueError(
+            raise InputError(
                 f"unknown fixed parameter {name!r}; choose from {', '.join(sorted(allowed_fixed))}"
             )
         values[name] = to_internal(name, value)
@@ -199,7 +200,7 @@ def make_problem(
     )
     soil.validate()
     if "friction_angle" not in free_t and values["friction_angle"] > phi_max:
-        raise ValueError(
+        raise InputError(
             f"friction_angle = {math.degrees(values['friction_angle']):g} deg is outside the valid "
             f"range [0, {math.degrees(phi_max):.2f}] deg for these curves (the wedge angle would "
             "reach 180 deg)"
@@ -208,29 +209,29 @@ def make_problem(
     bounds = dict(bounds or {})
     for name in bounds:
         if name not in PARAMETERS:
-            raise ValueError(f"unknown parameter {name!r} in bounds; choose from {PARAMETERS}")
+            raise InputError(f"unknown parameter {name!r} in bounds; choose from {PARAMETERS}")
         if name not in free_t:
-            raise ValueError(f"bounds given for {name!r}, which is not fitted (fitted: {free_t})")
+            raise InputError(f"bounds given for {name!r}, which is not fitted (fitted: {free_t})")
     lo, hi = [], []
     for name in free_t:
         user = name in bounds
         b_lo, b_hi = (float(v) for v in bounds.get(name, DEFAULT_BOUNDS[name]))
         if not (math.isfinite(b_lo) and math.isfinite(b_hi) and b_lo < b_hi):
-            raise ValueError(f"bounds of {name} = ({b_lo:g}, {b_hi:g}) {UNITS[name]}: need lo < hi")
+            raise InputError(f"bounds of {name} = ({b_lo:g}, {b_hi:g}) {UNITS[name]}: need lo < hi")
         d_lo, d_hi = DEFAULT_BOUNDS[name]
         phys_lo = {"cohesion": 0.0, "friction_angle": 0.0, "density": 0.0}[name]
         if b_lo < phys_lo:
-            raise ValueError(
+            raise InputError(
                 f"lower bound of {name} = {b_lo:g} {UNITS[name]} is outside the valid range "
                 f"[{phys_lo:g}, inf) {UNITS[name]}"
             )
         if name == "density" and b_lo <= 0.0:
-            raise ValueError("lower bound of density = 0 kg/m^3 must be positive")
+            raise InputError("lower bound of density = 0 kg/m^3 must be positive")
         if name == "friction_angle":
             lim = math.degrees(phi_max)
             if b_hi > lim:
                 if user:
-                    raise ValueError(
+                    raise InputError(
                         f"upper bound of friction_angle = {b_hi:g} deg is outside the valid range "
                         f"(0, {lim:.2f}] deg for these curves (entry angle up to "
                         f"{max(math.degrees(c.entry_angle) for c in curves):g} deg, "
@@ -238,7 +239,7 @@ def make_problem(
                     )
                 b_hi = lim
             if b_lo >= b_hi:
-                raise ValueError(f"bounds of friction_angle = ({b_lo:g}, {b_hi:g}) deg: need lo < hi")
+                raise InputError(f"bounds of friction_angle = ({b_lo:g}, {b_hi:g}) deg: need lo < hi")
         lo.append(to_internal(name, b_lo))
         hi.append(to_internal(name, b_hi))
     problem = Problem(

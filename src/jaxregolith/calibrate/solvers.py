@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import optax
+from jaxregolith.errors import InputError
 
 SOLVERS = ("lm", "jaxopt-lm", "optax-lbfgs", "optax-adam")
 
@@ -47,11 +48,11 @@ class SolverOptions:
 
     def __post_init__(self):
         if self.max_iter < 1:
-            raise ValueError(f"max_iter = {self.max_iter} is outside the valid range [1, inf)")
+            raise InputError(f"max_iter = {self.max_iter} is outside the valid range [1, inf)")
         if not self.tol > 0:
-            raise ValueError(f"tol = {self.tol} is outside the valid range (0, inf)")
+            raise InputError(f"tol = {self.tol} is outside the valid range (0, inf)")
         if not self.learning_rate > 0:
-            raise ValueError(f"learning_rate = {self.learning_rate} is outside (0, inf)")
+            raise InputError(f"learning_rate = {self.learning_rate} is outside (0, inf)")
 
 
 def _cost(r):
@@ -229,7 +230,7 @@ def solve(solver: str, res_fn, u0, data, options: SolverOptions = SolverOptions(
 
     Not differentiable itself (loops): differentiate the fit through :func:`implicit_solution`."""
     if solver not in _IMPL:
-        raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+        raise InputError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
     return _IMPL[solver](res_fn, u0, data, options, normal_fn)
 
 
@@ -247,7 +248,7 @@ def start_design(k: int, n_starts: int):
     centre, then Halton points (bases 2, 3, 5) mapped into [0.15, 0.85]. Python floats, shape
     ``(n_starts, k)`` as nested lists (made once per compile)."""
     if n_starts < 1:
-        raise ValueError(f"n_starts = {n_starts} is outside the valid range [1, inf)")
+        raise InputError(f"n_starts = {n_starts} is outside the valid range [1, inf)")
     bases = (2, 3, 5)[:k]
     pts = [[0.5] * k]
     for i in range(1, n_starts):

@@ -15,6 +15,7 @@ import numpy as np
 from jaxregolith import params
 from jaxregolith.calibrate.curves import TorqueCurve
 from jaxregolith.excavation import ModelConfig, check_inputs, response
+from jaxregolith.errors import InputError
 
 __all__ = ["synthetic_curve", "synthetic_curves"]
 
@@ -36,9 +37,9 @@ def synthetic_curve(
     """The model's torque at ``n_points`` angles evenly spread over [-alpha, alpha], plus i.i.d.
     N(0, noise_Nm^2) noise from ``rng`` (or ``np.random.default_rng(seed)``)."""
     if n_points < 2:
-        raise ValueError(f"n_points = {n_points} is outside the valid range [2, inf)")
+        raise InputError(f"n_points = {n_points} is outside the valid range [2, inf)")
     if not noise_Nm >= 0:
-        raise ValueError(f"noise_Nm = {noise_Nm} is outside the valid range [0, inf)")
+        raise InputError(f"noise_Nm = {noise_Nm} is outside the valid range [0, inf)")
     tool = tool or params.shovel_preset()
     g = params.resolve_gravity(gravity)
     omega = params.default_angular_speed() if angular_speed is None else angular_speed
@@ -81,7 +82,7 @@ def synthetic_curves(
     """One synthetic curve per (entry angle, gravity) pair, noise from one seeded generator."""
     gravities = list(gravities) if gravities is not None else ["earth"] * len(entry_angles_deg)
     if len(gravities) != len(entry_angles_deg):
-        raise ValueError("give one gravity per entry angle")
+        raise InputError("give one gravity per entry angle")
     rng = np.random.default_rng(seed)
     return [
         synthetic_curve(soil, a, gravity=g, noise_Nm=noise_Nm, rng=rng, **kw)

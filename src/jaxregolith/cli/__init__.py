@@ -1,23 +1,30 @@
 """The ``jaxregolith`` command line.
 
 Each sub-command lives in its own module with a ``register(subparsers)`` function that adds its
-parser and sets ``func``; this module only wires them together. Errors meant for the user are
-raised as :class:`CLIError` (or ``ValueError``/``FileNotFoundError``) and printed as one line with
-a non-zero exit status, never as a traceback.
+parser and sets ``func``; this module only wires them together and sets up the process: float64
+(files get full precision) and one XLA host device per core (the DEM shares its force loop over
+them), before JAX's first computation.
+
+Exit status: 0 on success; 2 for input the user got wrong (an
+:class:`~jaxregolith.errors.InputError`, of which :class:`CLIError` is one), printed as one line
+``jaxregolith <sub-command>: error: <message>``; 130 when interrupted. Any other exception is a
+bug and keeps its traceback (status 1).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
+from jaxregolith import __version__
+from jaxregolith.cli import calibrate, dem, predict, sweep
+from jaxregolith.cli._common import CLIError
+from jaxregolith.errors import InputError
+
+__all__ = ["CLIError", "build_parser", "main"]
+
 # Sub-command modules, in the order --help lists them.
-_COMMANDS = ("predict", "sweep", "calibrate", "dem")
-
-
-class CLIError(Exception):
-    """An error in the user's input; printed as ``jaxregolith: error: <message>``."""
+_COMMANDS = (predict, sweep, calibrate, dem)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,19 +37,21 @@ def build_parser() -> argparse.ArgumentParser:
             "degrees on the command line."
         ),
     )
-    from jaxregolith import __version__
-
     parser.add_argument("--version", action="version", version=f"jaxregolith {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in _COMMANDS:
-        try:
-            module = importlib.import_module(f"jaxregolith.cli.{name}")
-        except ModuleNotFoundError as exc:  # a sub-command not built yet
-            if exc.name == f"jaxregolith.cli.{name}":
-                continue
-            raise
+    for module in _COMMANDS:
         module.register(sub)
     return parser
+
+
+def _command_name(args) -> str:
+    """``jaxregolith calibrate``, ``jaxregolith dem excavate``: the sub-command the user typed."""
+    words = ["jaxregolith"]
+    if getattr(args, "command", None):
+        words.append(args.command)
+    if getattr(args, "dem_command", None):
+        words.append(args.dem_command)
+    return " ".join(words)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,18 +60,20 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
-    # one XLA host device per core, before JAX's first computation: the DEM shares its force
-    # loop over them (JAXREGOLITH_CPU_DEVICES=1 keeps one)
-    from jaxregolith._xla import cpu_devices
-
-    cpu_devices()
+    name = _command_name(args)
     try:
+        import jax
+
+        from jaxregolith._xla import cpu_devices
+
+        jax.config.update("jax_enable_x64", True)
+        cpu_devices()
         return int(args.func(args) or 0)
-    except (CLIError, ValueError, FileNotFoundError) as exc:
-        print(f"jaxregolith {args.command}: error: {exc}", file=sys.stderr)
+    except InputError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"jaxregolith {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -1,22 +1,31 @@
-"""Options shared by ``jaxregolith predict`` and ``jaxregolith sweep``: the model choices, and
-turning command-line values (degrees, presets) into the library's pytrees (SI, radians)."""
+"""What the sub-commands share: the user-error class, output paths checked before the work
+starts and written all-or-nothing, the model options of ``predict`` and ``sweep``, and turning
+command-line values (degrees, presets) into the library's pytrees (SI, radians)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
 from jaxregolith import params
 from jaxregolith.excavation import FAILURE_ANGLE_RULES, MODELS, RAKE_LAWS, ModelConfig
+from jaxregolith.errors import InputError
 
 __all__ = [
+    "CLIError",
     "add_model_options",
     "model_config",
     "enable_float64",
     "output_errors",
+    "check_output_file",
+    "check_output_dir",
+    "plot_formats",
+    "staged_outputs",
     "soil_from_values",
     "operation_from_values",
     "metadata_for",
@@ -24,15 +33,100 @@ __all__ = [
 ]
 
 
+class CLIError(InputError):
+    """An error in the user's command line; printed as ``jaxregolith ...: error: <message>``."""
+
+
 @contextlib.contextmanager
 def output_errors(path):
     """Turn an ``OSError`` while writing ``path`` into a one-line user error."""
-    from jaxregolith.cli import CLIError
-
     try:
         yield
     except OSError as exc:
         raise CLIError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _existing_ancestor(p: Path) -> Path:
+    p = p.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output_file(path, option: str, *, formats=None) -> Path:
+    """Check, before any work starts, that ``path`` (given with ``option``) can be written as a
+    file: not a directory, its folder exists and is writable, and (``formats``: allowed
+    suffixes without the dot) its suffix names a format we can write. Raises
+    :class:`CLIError` naming the option and what to do."""
+    p = Path(path)
+    if p.is_dir():
+        raise CLIError(f"{option} {path}: is a directory; give a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        what = "is not a directory" if parent.exists() else "does not exist"
+        raise CLIError(f"{option} {path}: the folder {parent} {what}; create it first or "
+                       "give another path")
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise CLIError(f"{option} {path}: cannot write there (permission denied)")
+    if formats is not None:
+        suffix = p.suffix.lower().lstrip(".")
+        if suffix not in formats:
+            raise CLIError(f"{option} {path}: unknown file format {p.suffix or '(none)'!r}; "
+                           f"use one of {', '.join('.' + s for s in sorted(formats))}")
+    return p
+
+
+def check_output_dir(path, option: str = "--out") -> Path:
+    """Check, before any work starts, that ``path`` can be (or already is) an output folder:
+    not an existing file, and its nearest existing ancestor is a writable folder. Nothing is
+    created here (a command that then rejects its input leaves nothing behind)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"{option} {path}: exists and is not a directory; give a new or an "
+                       "existing directory")
+    anc = _existing_ancestor(p)
+    if not anc.is_dir():
+        raise CLIError(f"{option} {path}: {anc} is a file, so the folder cannot be made there")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise CLIError(f"{option} {path}: cannot write in {anc} (permission denied)")
+    return p
+
+
+def plot_formats() -> frozenset[str]:
+    """File suffixes matplotlib can write (``png``, ``pdf``, ``svg``, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return frozenset(FigureCanvasBase.get_supported_filetypes())
+
+
+class _Staged:
+    def __init__(self):
+        self.moves: list[tuple[Path, Path]] = []
+
+    def path(self, final) -> Path:
+        """A temporary name beside ``final`` (same suffix, so writers infer the format) that is
+        renamed to ``final`` when the block succeeds."""
+        final = Path(final)
+        tmp = final.with_name(f".{final.stem}.partial-{os.getpid()}{final.suffix}")
+        self.moves.append((tmp, final))
+        return tmp
+
+
+@contextlib.contextmanager
+def staged_outputs():
+    """All-or-nothing output files: write each to ``staged.path(final)``; when the block ends
+    without an exception every file is renamed into place, otherwise every one is removed, so a
+    failed command leaves no output that looks complete."""
+    staged = _Staged()
+    try:
+        yield staged
+    except BaseException:
+        for tmp, _ in staged.moves:
+            tmp.unlink(missing_ok=True)
+        raise
+    for tmp, final in staged.moves:
+        if tmp.exists():
+            os.replace(tmp, final)
 
 
 def enable_float64() -> None:
@@ -95,7 +189,7 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
 
 def model_config(args) -> ModelConfig:
     if not 2 <= args.points <= 1_000_000:
-        raise ValueError(f"--points = {args.points} is outside the valid range [2, 1000000]")
+        raise InputError(f"--points = {args.points} is outside the valid range [2, 1000000]")
     return ModelConfig(model=args.model, failure_angle=args.failure_angle, rake_law=args.rake_law)
 
 
@@ -131,7 +225,7 @@ def soil_from_values(
 
 def operation_from_values(entry_angle_deg, gravity_m_s2, angular_speed_deg_s) -> params.Operation:
     if not math.isfinite(angular_speed_deg_s) or angular_speed_deg_s < 0.0:
-        raise ValueError(
+        raise InputError(
             f"angular speed = {angular_speed_deg_s:g} deg/s is outside the valid range [0, 5729] deg/s"
         )
     op = params.Operation(

@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from jaxregolith.cli import CLIError
+from jaxregolith.cli._common import CLIError
 
 
 def register(subparsers) -> None:

@@ -2,16 +2,17 @@
 
 * ``jaxregolith dem validate [--json PATH] [--case NAME ...]`` runs the analytic validation
   cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
-
-Further ``dem`` sub-commands live in their own modules: if ``jaxregolith.cli.dem_excavate``
-exists, its ``register(dem_subparsers)`` is called (``jaxregolith dem excavate``).
+* ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 import time
+
+from jaxregolith.cli import dem_excavate
+from jaxregolith.cli._common import check_output_file
+from jaxregolith.errors import InputError
 
 __all__ = ["register"]
 
@@ -26,9 +27,6 @@ CASE_NAMES = (
     "incline_stick_speed",
     "incline_slide_acceleration",
 )
-
-# Modules that add further `dem` sub-commands (each with register(dem_subparsers)).
-_EXTENSIONS = ("jaxregolith.cli.dem_excavate",)
 
 
 def register(subparsers) -> None:
@@ -59,14 +57,7 @@ def register(subparsers) -> None:
     )
     val.set_defaults(func=_validate)
 
-    for mod_name in _EXTENSIONS:
-        try:
-            module = importlib.import_module(mod_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == mod_name:
-                continue
-            raise
-        module.register(dem_sub)
+    dem_excavate.register(dem_sub)
 
 
 def _runners():
@@ -89,10 +80,9 @@ def _validate(args) -> int:
     names = list(CASE_NAMES) if not args.case else list(args.case)
     for name in names:
         if name not in CASE_NAMES:
-            raise ValueError(f"unknown validation case {name!r}; choose from {', '.join(CASE_NAMES)}")
-    import jax
-
-    jax.config.update("jax_enable_x64", True)  # the cases run in float64
+            raise InputError(f"unknown validation case {name!r}; choose from {', '.join(CASE_NAMES)}")
+    if args.json:
+        check_output_file(args.json, "--json")
     runners = _runners()
     cases = []
     print(f"{'case':<28} {'measured':>14} {'reference':>14} {'rel.error':>10} {'tol':>8}  result")
@@ -109,6 +99,6 @@ def _validate(args) -> int:
     print(f"{n_pass}/{len(cases)} passed in {time.perf_counter() - t0:.1f} s "
           "(energy_drift, incline_stick_speed: absolute error against 0)")
     if args.json:
-        with open(args.json, "w") as fh:
+        with open(args.json, "w") as fh:  # checked before the cases ran
             json.dump({"cases": [c.as_json() for c in cases]}, fh, indent=2)
     return 0 if n_pass == len(cases) else 1

@@ -29,6 +29,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from jaxregolith.errors import InputError
 
 __all__ = ["register", "write_outputs", "run_one"]
 
@@ -105,9 +106,9 @@ def _floats(text: str, name: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ValueError(f"{name} = {text!r} must be a comma-separated list of numbers") from None
+        raise InputError(f"{name} = {text!r} must be a comma-separated list of numbers") from None
     if not vals:
-        raise ValueError(f"{name} is empty; give at least one number")
+        raise InputError(f"{name} is empty; give at least one number")
     return vals
 
 
@@ -119,7 +120,7 @@ def _margin_arg(args):
     if args.cull_margin is None:
         return DEFAULT_CULL_MARGIN_D
     if not (math.isfinite(args.cull_margin) and args.cull_margin >= 0):
-        raise ValueError(f"--cull-margin = {args.cull_margin} must be a number of diameters >= 0")
+        raise InputError(f"--cull-margin = {args.cull_margin} must be a number of diameters >= 0")
     return args.cull_margin
 
 

@@ -23,6 +23,7 @@ from jaxregolith.cli._common import (
     operation_from_values,
     soil_from_values,
 )
+from jaxregolith.errors import InputError
 
 __all__ = ["register", "run", "predict"]
 
@@ -165,7 +166,7 @@ def predict(config, soil, tool, operation, n_points: int):
     columns["failure_angle_deg"] = degrees(curve.failure_angle)
     for name, values in columns.items():
         if not np.all(np.isfinite(values)):
-            raise ValueError(
+            raise InputError(
                 f"the model gave non-finite {name} for these inputs (outside the model's domain)"
             )
     out = {

@@ -33,6 +33,7 @@ from jaxregolith.cli._common import (
     soil_from_values,
 )
 from jaxregolith.cli.predict import add_soil_options
+from jaxregolith.errors import InputError
 
 __all__ = ["register", "run", "parse_values", "MAX_SETS_TIMES_POINTS"]
 
@@ -66,28 +67,28 @@ def parse_values(text: str, name: str) -> list[float]:
     for item in str(text).split(","):
         item = item.strip()
         if not item:
-            raise ValueError(f"{name}: empty value in {text!r}; use e.g. 25,30,35 or 20:40:5")
+            raise InputError(f"{name}: empty value in {text!r}; use e.g. 25,30,35 or 20:40:5")
         if ":" in item:
             parts = item.split(":")
             if len(parts) != 3:
-                raise ValueError(
+                raise InputError(
                     f"{name}: range {item!r} must be start:stop:step, e.g. 20:40:5"
                 )
             try:
                 start, stop, step = (float(p) for p in parts)
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"{name}: range {item!r} must be three numbers start:stop:step, e.g. 20:40:5"
                 ) from None
             if not all(math.isfinite(v) for v in (start, stop, step)):
-                raise ValueError(f"{name}: range {item!r} must be finite numbers")
+                raise InputError(f"{name}: range {item!r} must be finite numbers")
             if step <= 0.0:
-                raise ValueError(f"{name}: range {item!r} needs a step > 0")
+                raise InputError(f"{name}: range {item!r} needs a step > 0")
             if stop < start:
-                raise ValueError(f"{name}: range {item!r} needs stop >= start")
+                raise InputError(f"{name}: range {item!r} needs stop >= start")
             count = int(math.floor((stop - start) / step * (1 + 1e-12) + 1e-9)) + 1
             if count > _MAX_VALUES:
-                raise ValueError(
+                raise InputError(
                     f"{name}: range {item!r} has {count} values; at most {_MAX_VALUES} allowed"
                 )
             # Rounded to 12 decimals: 0:1:0.1 gives 0.3, not 0.30000000000000004.
@@ -96,12 +97,12 @@ def parse_values(text: str, name: str) -> list[float]:
             try:
                 value = float(item)
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"{name}: {item!r} is not a number (use a comma list such as 25,30,35 or a "
                     "range start:stop:step such as 20:40:5)"
                 ) from None
             if not math.isfinite(value):
-                raise ValueError(f"{name}: {item!r} is not a finite number")
+                raise InputError(f"{name}: {item!r} is not a finite number")
             out.append(value)
     return out
 
@@ -116,7 +117,7 @@ def _gravities(text: str) -> list[float]:
             try:
                 values.extend(parse_values(key, "--gravity"))
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"--gravity: {item.strip()!r} is neither a preset (earth, moon) nor a number "
                     "or start:stop:step range in m/s^2"
                 ) from None
@@ -159,7 +160,7 @@ def run(args) -> int:
     presets = [p.strip() for p in str(args.soil).split(",")]
     for p in presets:
         if p not in params.SOIL_PRESETS:
-            raise ValueError(
+            raise InputError(
                 f"--soil: unknown soil preset {p!r}; choose from {', '.join(params.SOIL_PRESETS)} "
                 "(comma-separated)"
             )
@@ -184,14 +185,14 @@ def run(args) -> int:
     ]
     n_sets = len(soils) * math.prod(len(v) for v in axes.values())
     if n_sets * args.points > MAX_SETS_TIMES_POINTS:
-        raise ValueError(
+        raise InputError(
             f"the sweep has {n_sets} parameter sets x {args.points} points = "
             f"{n_sets * args.points:.3g} points; at most {MAX_SETS_TIMES_POINTS:.3g} allowed "
             "(use fewer values or --points)"
         )
     speed = math.radians(args.angular_speed)
     if not math.isfinite(speed) or speed < 0.0:
-        raise ValueError(f"--angular-speed = {args.angular_speed:g} deg/s must be >= 0")
+        raise InputError(f"--angular-speed = {args.angular_speed:g} deg/s must be >= 0")
     op = params.Operation(entry_angle=math.radians(30.0), angular_speed=speed, gravity=9.8)
     tool = params.shovel_preset()
     cases = sweep.grid(soils, tool, op.astype(None), **axes)
@@ -229,7 +230,7 @@ def _check_with_option_names(check_inputs, config, cases) -> None:
         name = msg.split(" ", 1)[0]
         if name in _OPTION_NAMES:
             msg = f"{_OPTION_NAMES[name]}: {msg}"
-        raise ValueError(msg) from None
+        raise InputError(msg) from None
 
 
 def _write(args, config, presets, cases, result) -> None:

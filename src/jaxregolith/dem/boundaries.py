@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxregolith.dem.contact import safe_sqrt
+from jaxregolith.errors import InputError
 
 __all__ = ["Box", "WallContact", "Wall", "Plane"]
 
@@ -43,10 +44,10 @@ class Box:
         object.__setattr__(self, "hi", tuple(float(v) for v in self.hi))
         object.__setattr__(self, "periodic", tuple(bool(v) for v in self.periodic))
         if len(self.lo) != 3 or len(self.hi) != 3 or len(self.periodic) != 3:
-            raise ValueError("Box lo, hi and periodic must each have 3 entries (x, y, z)")
+            raise InputError("Box lo, hi and periodic must each have 3 entries (x, y, z)")
         for k in range(3):
             if not self.hi[k] > self.lo[k]:
-                raise ValueError(
+                raise InputError(
                     f"Box side {'xyz'[k]}: hi = {self.hi[k]:g} m must exceed lo = {self.lo[k]:g} m"
                 )
 

@@ -67,6 +67,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxregolith.dem.materials import PairMaterial
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Features",
@@ -119,12 +120,12 @@ class Features:
 
     def __post_init__(self):
         if self.rolling not in ROLLING_MODELS:
-            raise ValueError(
+            raise InputError(
                 f"rolling = {self.rolling!r} is not a rolling-friction model; choose one of "
                 + ", ".join(ROLLING_MODELS)
             )
         if self.cohesion not in COHESION_MODELS:
-            raise ValueError(
+            raise InputError(
                 f"cohesion = {self.cohesion!r} is not a cohesion model; choose one of "
                 + ", ".join(COHESION_MODELS)
             )

@@ -51,6 +51,7 @@ from jaxregolith.dem.contact import (
 )
 from jaxregolith.dem.materials import DEMParams, effective_moduli, pair_material
 from jaxregolith.dem.state import OK, DEMState, Particles, mass_and_inertia
+from jaxregolith.errors import InputError
 
 __all__ = [
     "DEMConfig",
@@ -149,18 +150,18 @@ class DEMConfig:
         for name in ("dt", "cutoff", "skin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} = {v!r} must be a positive finite number (SI units)")
+                raise InputError(f"{name} = {v!r} must be a positive finite number (SI units)")
             object.__setattr__(self, name, float(v))
         if not (isinstance(self.pair_blocks, int) and 0 <= self.pair_blocks <= 64):
-            raise ValueError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [0, 64] "
+            raise InputError(f"pair_blocks = {self.pair_blocks!r} must be an integer in [0, 64] "
                              "(0: automatic)")
         if not (isinstance(self.wall_range, (int, float)) and math.isfinite(self.wall_range)
                 and self.wall_range >= 0):
-            raise ValueError(f"wall_range = {self.wall_range!r} must be a finite number >= 0 [m]")
+            raise InputError(f"wall_range = {self.wall_range!r} must be a finite number >= 0 [m]")
         object.__setattr__(self, "wall_range", float(self.wall_range))
         object.__setattr__(self, "wall_lists", bool(self.wall_lists))
         if not (isinstance(self.devices, int) and self.devices >= 1):
-            raise ValueError(f"devices = {self.devices!r} must be an integer >= 1")
+            raise InputError(f"devices = {self.devices!r} must be an integer >= 1")
         neighbors.cell_grid(self.box, self.list_cutoff)  # raises for too small periodic boxes
 
     @property
@@ -202,7 +203,7 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     if cohesion == "jkr":
         gamma = float(np.max(np.asarray(params.pp.surface_energy)))
         if not gamma > 0:
-            raise ValueError(
+            raise InputError(
                 f"pp.surface_energy = {gamma:g} J/m^2 must be > 0 with cohesion='jkr' "
                 "(use cohesion='none' for no cohesion)"
             )
@@ -224,7 +225,7 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     if devices is None:
         devices = jax.local_device_count() if jax.default_backend() == "cpu" else 1
     if not (isinstance(devices, int) and 1 <= devices <= jax.local_device_count()):
-        raise ValueError(f"devices = {devices!r} must be an integer from 1 to the "
+        raise InputError(f"devices = {devices!r} must be an integer from 1 to the "
                          f"{jax.local_device_count()} local devices")
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
                     pair_blocks=pair_blocks, wall_lists=wall_lists, wall_range=wall_range,
@@ -293,9 +294,9 @@ def check_timestep(dt, params: DEMParams, radius, max_fraction: float = MAX_DT_F
         return
     t_r = suggest_timestep(params, radius, 1.0)
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt = {dt!r} s must be a positive finite number")
+        raise InputError(f"dt = {dt!r} s must be a positive finite number")
     if dt > max_fraction * t_r:
-        raise ValueError(
+        raise InputError(
             f"dt = {dt:g} s exceeds the stability bound {max_fraction:g} x Rayleigh time = "
             f"{max_fraction * t_r:g} s (T_R = {t_r:g} s for the smallest particle); use dt <= "
             f"{max_fraction * t_r:g} s, e.g. suggest_timestep() = {DEFAULT_DT_FRACTION * t_r:g} s"
@@ -732,7 +733,7 @@ def rollout(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_s
     k = int(checkpoint_every)
     n_outer, rem = divmod(n_steps, k)
     if k < 1 or rem:
-        raise ValueError(
+        raise InputError(
             f"n_steps = {n_steps} must be a multiple of checkpoint_every = {checkpoint_every} (>= 1)"
         )
 
@@ -780,13 +781,13 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
     Parameters and dt are validated first (ValueError naming the offending value).
     """
     if n_steps < 0 or chunk < 1:
-        raise ValueError(f"n_steps = {n_steps} must be >= 0 and chunk = {chunk} >= 1")
+        raise InputError(f"n_steps = {n_steps} must be >= 0 and chunk = {chunk} >= 1")
     params.validate()
     check_timestep(config.dt, params, state.particles.radius)
     walls = tuple(walls)
     for w in walls:
         if w.material not in params.walls:
-            raise ValueError(
+            raise InputError(
                 f"wall material {w.material!r} is not in params.walls (have: "
                 f"{', '.join(params.walls) or 'none'})"
             )

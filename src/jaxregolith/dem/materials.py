@@ -34,6 +34,7 @@ import numpy as np
 
 from jaxregolith._validate import check_range
 from jaxregolith.params import read_table, resolve_gravity
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Elastic",
@@ -159,7 +160,7 @@ class DEMParams:
         check_range("gravity", self.gravity, -1e3, 1e3, unit="m/s^2")
         shape = np.shape(np.asarray(self.gravity))
         if shape != (3,):
-            raise ValueError(f"gravity must be a 3-vector in m/s^2, got shape {shape}")
+            raise InputError(f"gravity must be a 3-vector in m/s^2, got shape {shape}")
         return self
 
 
@@ -243,7 +244,7 @@ def table5_params(density: float = 2900.0, gravity="earth", dtype=None) -> DEMPa
     """
     levels = tuple(float(v) for v in _t5("particle", "density").split(";"))
     if float(density) not in levels:
-        raise ValueError(
+        raise InputError(
             f"density = {density:g} kg/m^3 is not a Table 5 level; choose one of "
             + ", ".join(f"{v:g}" for v in levels)
         )

@@ -44,6 +44,7 @@ import numpy as np
 from jaxregolith import _xla
 from jaxregolith.dem.boundaries import Box, Plane
 from jaxregolith.dem.state import PairList
+from jaxregolith.errors import InputError
 
 __all__ = [
     "cell_grid",
@@ -72,7 +73,7 @@ def cell_grid(box: Box, list_cutoff: float) -> tuple[int, int, int]:
     for k in range(3):
         n = int(math.floor(box.length[k] / list_cutoff))
         if box.periodic[k] and n < 3:
-            raise ValueError(
+            raise InputError(
                 f"periodic box side {'xyz'[k]} = {box.length[k]:g} m must be at least 3 x "
                 f"(cut-off + skin) = {3 * list_cutoff:g} m"
             )
@@ -280,7 +281,7 @@ def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, c
     """
     n = pos.shape[0]
     if capacity % blocks:
-        raise ValueError(f"pair capacity {capacity} must be a multiple of blocks = {blocks}")
+        raise InputError(f"pair capacity {capacity} must be a multiple of blocks = {blocks}")
     mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
     rows, flat_idx, needed = _compact(mask, capacity, cell_capacity)
     keep = jnp.arange(capacity, dtype=jnp.int32) < needed
@@ -390,7 +391,7 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
     tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n,
                              pairs.blocks)
     if any(wall_capacity) and radius is None:
-        raise ValueError("rebuild: radius is needed to build the wall lists")
+        raise InputError("rebuild: radius is needed to build the wall lists")
     wall_idx, wall_needed = _wall_lists(pairs, walls, pos, radius, mobile, t, wall_margin,
                                         wall_capacity)
     return PairList(
@@ -489,7 +490,7 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     if blocks == "auto":
         blocks = auto_blocks(int(capacity), devices)
     if not (isinstance(blocks, int) and blocks >= 1):
-        raise ValueError(f"blocks = {blocks!r} must be an integer >= 1 or 'auto'")
+        raise InputError(f"blocks = {blocks!r} must be an integer >= 1 or 'auto'")
     capacity = -(-int(capacity) // blocks) * blocks
     walls = tuple(walls)
     listed = listed_walls(walls)
@@ -497,14 +498,14 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
         wall_capacity = (0,) * len(walls)
         if any(listed):
             if radius is None:
-                raise ValueError("allocate: radius is needed to list particles near walls")
+                raise InputError("allocate: radius is needed to list particles near walls")
             counts = _wall_count_jit(walls, pos, jnp.asarray(radius, dtype), mobile,
                                      jnp.asarray(t, dtype), float(wall_margin))
             wall_capacity = tuple(max(32, int(math.ceil(int(c) * growth))) if ok else 0
                                   for c, ok in zip(counts, listed))
     wall_capacity = tuple(int(c) for c in wall_capacity)
     if len(wall_capacity) != len(walls):
-        raise ValueError(f"wall_capacity {wall_capacity} must give one capacity per wall "
+        raise InputError(f"wall_capacity {wall_capacity} must give one capacity per wall "
                          f"({len(walls)} walls)")
     if old is None:
         old = PairList(

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 
 import jax
 import jax.numpy as jnp
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Particles",
@@ -163,9 +164,9 @@ def make_particles(pos, radius, vel=None, omega=None, mobile=None) -> Particles:
     """
     pos = jnp.asarray(pos)
     if pos.ndim != 2 or pos.shape[1] != 3:
-        raise ValueError(f"pos must have shape [N, 3], got {pos.shape}")
+        raise InputError(f"pos must have shape [N, 3], got {pos.shape}")
     if not jnp.issubdtype(pos.dtype, jnp.floating):
-        raise ValueError(f"pos must be a floating array, got dtype {pos.dtype}")
+        raise InputError(f"pos must be a floating array, got dtype {pos.dtype}")
     dtype = pos.dtype
     n = pos.shape[0]
     radius = jnp.broadcast_to(jnp.asarray(radius, dtype), (n,))
@@ -175,7 +176,7 @@ def make_particles(pos, radius, vel=None, omega=None, mobile=None) -> Particles:
     mobile = jnp.ones((n,), bool) if mobile is None else jnp.asarray(mobile, bool)
     for name, arr, shape in (("vel", vel, (n, 3)), ("omega", omega, (n, 3)), ("mobile", mobile, (n,))):
         if arr.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+            raise InputError(f"{name} must have shape {shape}, got {arr.shape}")
     return Particles(pos, vel, omega, radius, mobile, zeros, zeros)
 
 

@@ -25,6 +25,7 @@ from jaxregolith._validate import is_concrete
 from jaxregolith.excavation import kinematics
 from jaxregolith.excavation._safe import ANGLE_MARGIN
 from jaxregolith.excavation.torque import ModelConfig, Response, response
+from jaxregolith.errors import InputError
 
 __all__ = ["Summary", "torque_curve", "summarize", "check_inputs", "DEFAULT_POINTS"]
 
@@ -134,7 +135,7 @@ def check_inputs(config: ModelConfig, soil, tool, operation) -> None:
     eta = beta_max + phi + rho + delta
     if np.any(eta >= limit):
         worst = float(np.max(eta))
-        raise ValueError(
+        raise InputError(
             f"wedge angle eta = {what} = {math.degrees(worst):.2f} deg is outside the valid range "
             f"(0, {math.degrees(limit):.1f}) deg: reduce the entry angle, friction_angle or "
             "external_friction_angle"
@@ -146,7 +147,7 @@ def check_inputs(config: ModelConfig, soil, tool, operation) -> None:
         worst = float(np.max(alpha))
         limit_deg = math.degrees(math.sqrt((0.5 * math.pi) ** 2 - math.radians(
             config.rake_floor_deg if config.rake_law == "geometric" else 0.0) ** 2))
-        raise ValueError(
+        raise InputError(
             f"entry_angle = {math.degrees(worst):g} deg is outside the valid range "
             f"(0, {limit_deg:.4g}) deg for the {config.rake_law} rake law (the rake angle must "
             "stay below 90 deg)"

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxregolith.excavation._safe import ANGLE_MARGIN
+from jaxregolith.errors import InputError
 
 FAILURE_ANGLE_RULES = ("paper", "passive", "critical")
 
@@ -33,7 +34,7 @@ def rule_angle(rule: str, friction_angle):
         return 0.25 * math.pi + 0.5 * friction_angle
     if rule == "passive":
         return 0.25 * math.pi - 0.5 * friction_angle
-    raise ValueError(
+    raise InputError(
         f"unknown failure-angle rule {rule!r}; choose one of {', '.join(FAILURE_ANGLE_RULES)}"
     )
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import jax.numpy as jnp
+from jaxregolith.errors import InputError
 
 RAKE_LAWS = ("entry", "geometric")
 DEFAULT_RAKE_FLOOR_DEG = 5.0
@@ -52,7 +53,7 @@ def rotation_grid(entry_angle, n_points: int):
     ``entry_angle`` is a scalar; the grid is differentiable with respect to it.
     """
     if n_points < 2:
-        raise ValueError(f"n_points = {n_points} is outside the valid range [2, inf)")
+        raise InputError(f"n_points = {n_points} is outside the valid range [2, inf)")
     entry_angle = jnp.asarray(entry_angle)
     u = jnp.linspace(-1.0, 1.0, n_points, dtype=entry_angle.dtype)
     return u * entry_angle
@@ -88,10 +89,10 @@ def rake_angle(theta, entry_angle, law: str = "entry", floor_deg: float = DEFAUL
         )
     if law == "geometric":
         if not floor_deg > 0.0:
-            raise ValueError(f"rake_floor_deg = {floor_deg} is outside the valid range (0, 45]")
+            raise InputError(f"rake_floor_deg = {floor_deg} is outside the valid range (0, 45]")
         floor = math.radians(floor_deg)
         return jnp.sqrt(theta * theta + floor * floor)
-    raise ValueError(f"unknown rake law {law!r}; choose one of {', '.join(RAKE_LAWS)}")
+    raise InputError(f"unknown rake law {law!r}; choose one of {', '.join(RAKE_LAWS)}")
 
 
 def swept_area(entry_angle, radius):

@@ -27,6 +27,7 @@ from jaxregolith.excavation.failure_angle import (
     critical_bracket,
     rule_angle,
 )
+from jaxregolith.errors import InputError
 
 MODELS = ("paper", "swick-perumpral", "mckyes", "reece")
 
@@ -57,18 +58,18 @@ class ModelConfig:
 
     def __post_init__(self):
         if self.model not in MODELS:
-            raise ValueError(f"unknown model {self.model!r}; choose one of {', '.join(MODELS)}")
+            raise InputError(f"unknown model {self.model!r}; choose one of {', '.join(MODELS)}")
         if self.failure_angle not in FAILURE_ANGLE_RULES:
-            raise ValueError(
+            raise InputError(
                 f"unknown failure-angle rule {self.failure_angle!r}; choose one of "
                 f"{', '.join(FAILURE_ANGLE_RULES)}"
             )
         if self.rake_law not in kinematics.RAKE_LAWS:
-            raise ValueError(
+            raise InputError(
                 f"unknown rake law {self.rake_law!r}; choose one of {', '.join(kinematics.RAKE_LAWS)}"
             )
         if not (0.0 < self.rake_floor_deg <= 45.0):
-            raise ValueError(
+            raise InputError(
                 f"rake_floor_deg = {self.rake_floor_deg:g} is outside the valid range (0, 45] deg"
             )
 

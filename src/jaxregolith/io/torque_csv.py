@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from jaxregolith.errors import InputError
 
 SCHEMA_LINE = "# jaxregolith torque curve, schema 1"
 REQUIRED_COLUMNS = ("rotation_deg", "torque_Nm")
@@ -107,15 +108,15 @@ def write_torque_csv(
     ``torque_Nm``; ``metadata`` must contain ``entry_angle_deg`` and ``gravity_m_s2``."""
     for name in REQUIRED_COLUMNS:
         if name not in columns:
-            raise ValueError(f"a torque curve needs the column {name!r}")
+            raise InputError(f"a torque curve needs the column {name!r}")
     for key in REQUIRED_METADATA:
         if key not in metadata:
-            raise ValueError(f"a torque curve needs the metadata {key!r}")
+            raise InputError(f"a torque curve needs the metadata {key!r}")
     names = list(columns)
     arrays = [np.asarray(columns[n], dtype=np.float64).ravel() for n in names]
     n = arrays[0].size
     if any(a.size != n for a in arrays):
-        raise ValueError("all torque-curve columns must have the same length")
+        raise InputError("all torque-curve columns must have the same length")
     lines = [SCHEMA_LINE]
     for key, value in (text or {}).items():
         lines.append(f"# {key} = {value}")
@@ -139,7 +140,7 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
     ragged row, no data rows)."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"torque-curve file {path} does not exist")
+        raise InputError(f"torque-curve file {path} does not exist")
     try:
         raw = path.read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError as exc:

@@ -15,6 +15,7 @@ from xml.sax.saxutils import quoteattr
 
 import meshio
 import numpy as np
+from jaxregolith.errors import InputError
 
 __all__ = ["write_particles", "write_mesh", "write_series"]
 
@@ -23,7 +24,7 @@ def write_particles(path, positions, radius, **point_data) -> Path:
     """Write particles to ``path`` (``.vtu``). ``positions`` [N, 3], ``radius`` [N], fields [N] or [N, 3]."""
     x = np.asarray(positions)
     if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"positions must have shape (N, 3), got {x.shape}")
+        raise InputError(f"positions must have shape (N, 3), got {x.shape}")
     n = x.shape[0]
     data = {"radius": np.asarray(radius)}
     for key, val in point_data.items():
@@ -33,7 +34,7 @@ def write_particles(path, positions, radius, **point_data) -> Path:
         data[key] = arr
     for key, arr in data.items():
         if arr.shape[0] != n:
-            raise ValueError(f"point field {key!r} has {arr.shape[0]} rows for {n} particles")
+            raise InputError(f"point field {key!r} has {arr.shape[0]} rows for {n} particles")
     cells = [("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))]
     path = Path(path)
     meshio.write(path, meshio.Mesh(x, cells, point_data=data), file_format="vtu")

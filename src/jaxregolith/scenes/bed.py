@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.stats import norm as _norm
+from jaxregolith.errors import InputError
 
 __all__ = [
     "BedSpec",
@@ -81,29 +82,29 @@ class BedSpec:
         for name in ("length", "width", "height", "radius_mean"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} = {v!r} m must be a positive number")
+                raise InputError(f"{name} = {v!r} m must be a positive number")
         if not 0.0 <= self.radius_std_rel < 0.5:
-            raise ValueError(f"radius_std_rel = {self.radius_std_rel} is outside [0, 0.5)")
+            raise InputError(f"radius_std_rel = {self.radius_std_rel} is outside [0, 0.5)")
         if not 0.0 < self.truncation <= 5.0:
-            raise ValueError(f"truncation = {self.truncation} is outside (0, 5] standard deviations")
+            raise InputError(f"truncation = {self.truncation} is outside (0, 5] standard deviations")
         if not 100.0 <= self.bulk_density <= 5000.0:
-            raise ValueError(f"bulk_density = {self.bulk_density} kg/m^3 is outside [100, 5000]")
+            raise InputError(f"bulk_density = {self.bulk_density} kg/m^3 is outside [100, 5000]")
         if self.method not in BED_METHODS:
-            raise ValueError(f"method = {self.method!r}; choose one of {', '.join(BED_METHODS)}")
+            raise InputError(f"method = {self.method!r}; choose one of {', '.join(BED_METHODS)}")
         if self.method == "compaction":
             if self.particle_density is None:
-                raise ValueError("method='compaction' needs particle_density (kg/m^3)")
+                raise InputError("method='compaction' needs particle_density (kg/m^3)")
             phi = self.bulk_density / self.particle_density
             if not 0.3 <= phi <= 0.74:
-                raise ValueError(
+                raise InputError(
                     f"bulk_density / particle_density = {phi:.4f} is not a sphere packing; the "
                     "target solid fraction must lie in [0.30, 0.74]")
         if not 0.3 <= self.solid_fraction_guess <= 0.74:
-            raise ValueError(f"solid_fraction_guess = {self.solid_fraction_guess} outside [0.3, 0.74]")
+            raise InputError(f"solid_fraction_guess = {self.solid_fraction_guess} outside [0.3, 0.74]")
         rmax = self.radius_mean * (1 + self.truncation * self.radius_std_rel)
         for name, k in (("length", 4), ("width", 4), ("height", 3)):
             if getattr(self, name) < 2 * k * rmax:
-                raise ValueError(f"{name} = {getattr(self, name)} m is less than {k} largest "
+                raise InputError(f"{name} = {getattr(self, name)} m is less than {k} largest "
                                  f"diameters ({2 * k * rmax:.4g} m)")
         return self
 
@@ -331,7 +332,7 @@ def _compact(spec, state, params, cfg, walls, steps, seg, settle_speed, max_time
     phi, _, surface = measure_packing(pos, rad, spec.length, spec.width, 2 * spec.radius_max)
     target = spec.target_solid_fraction
     if phi > target:
-        raise ValueError(
+        raise InputError(
             f"the poured bed's solid fraction {phi:.4f} already exceeds the target "
             f"bulk_density / particle_density = {target:.4f}: compaction cannot loosen a bed; "
             "use method='paper' or a smaller particle_density")

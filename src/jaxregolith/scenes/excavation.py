@@ -70,6 +70,7 @@ import numpy as np
 from jaxregolith.scenes import bed as _bed
 from jaxregolith.scenes import measure as _measure
 from jaxregolith.scenes import shovel as _sh
+from jaxregolith.errors import InputError
 
 __all__ = [
     "ExcavationScene",
@@ -195,16 +196,16 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
     from jaxregolith.params import resolve_gravity
 
     if scale not in SCALES:
-        raise ValueError(f"scale = {scale!r} is not a scale; choose one of {', '.join(SCALES)}")
+        raise InputError(f"scale = {scale!r} is not a scale; choose one of {', '.join(SCALES)}")
     if not (math.isfinite(entry_angle_deg) and 1.0 <= entry_angle_deg <= 45.0):
-        raise ValueError(f"entry angle = {entry_angle_deg!r} deg is outside the valid range "
+        raise InputError(f"entry angle = {entry_angle_deg!r} deg is outside the valid range "
                          "[1, 45] deg (the paper's digging angles 30/50/70 deg are entry angles "
                          "15/25/35 deg)")
     if not (math.isfinite(bulk_density) and 500.0 <= bulk_density <= 3000.0):
-        raise ValueError(f"bulk density = {bulk_density!r} kg/m^3 is outside [500, 3000] kg/m^3")
+        raise InputError(f"bulk density = {bulk_density!r} kg/m^3 is outside [500, 3000] kg/m^3")
     g = resolve_gravity(gravity)
     if g <= 0:
-        raise ValueError(f"gravity = {g} m/s^2 must be > 0 for a bed to rest on its floor")
+        raise InputError(f"gravity = {g} m/s^2 must be > 0 for a bed to rest on its floor")
     alpha = math.radians(entry_angle_deg)
     alpha_bed = math.radians(bed_entry_angle_deg) if bed_entry_angle_deg else alpha
     if scale == "paper":
@@ -252,12 +253,12 @@ def _check_fits(scene: ExcavationScene) -> None:
     L = 0.205
     reach_x = L * math.sin(scene.entry_angle) + 2 * scene.bed.radius_max
     if reach_x > 0.5 * scene.bed.length:
-        raise ValueError(
+        raise InputError(
             f"bed length = {scene.bed.length:g} m is too short for entry angle "
             f"{math.degrees(scene.entry_angle):g} deg: the tip's reach in the soil, "
             f"+-{reach_x:.4g} m about the pivot, must fit in half the periodic length")
     if 0.02 + 2 * scene.bed.radius_max > 0.5 * scene.bed.width:
-        raise ValueError(f"bed width = {scene.bed.width:g} m must exceed the tool width 0.04 m "
+        raise InputError(f"bed width = {scene.bed.width:g} m must exceed the tool width 0.04 m "
                          "plus two particle diameters on each side")
 
 

@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith._validate import check_range, check_range_deg
+from jaxregolith.errors import InputError
 
 __all__ = [
     "Shovel",
@@ -113,12 +114,12 @@ class Shovel:
         check_range_deg("entry_angle", self.entry_angle, 0.0, 80.0, lo_open=True)
         check_range("angular_speed", self.angular_speed, 0.0, 100.0, unit="rad/s", lo_open=True)
         if float(np.asarray(self.length)) / float(np.asarray(self.radius)) >= math.pi / 2:
-            raise ValueError(
+            raise InputError(
                 f"length/radius = {float(np.asarray(self.length / self.radius)):g} rad: the "
                 "cutting plate must span less than a quarter turn (length < pi/2 * radius)"
             )
         if np.shape(self.pivot) != (3,):
-            raise ValueError(f"pivot must have shape (3,), got {np.shape(self.pivot)}")
+            raise InputError(f"pivot must have shape (3,), got {np.shape(self.pivot)}")
         return self
 
 

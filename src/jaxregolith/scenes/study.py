@@ -23,6 +23,7 @@ import json
 import math
 import os
 from pathlib import Path
+from jaxregolith.errors import InputError
 
 __all__ = ["run_study", "cpu_sets", "RESULT_COLUMNS"]
 
@@ -85,9 +86,9 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
     out.mkdir(parents=True, exist_ok=True)
     for a in digging_angles_deg:
         if not 2.0 <= a <= 90.0:
-            raise ValueError(f"digging angle = {a} deg is outside [2, 90] deg (total sweep 2 alpha)")
+            raise InputError(f"digging angle = {a} deg is outside [2, 90] deg (total sweep 2 alpha)")
     if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
+        raise InputError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
     margin = DEFAULT_CULL_MARGIN_D if cull_margin_d is None else cull_margin_d
     bed_alpha = max(digging_angles_deg) / 2.0
     cases = [(g, a, rho, out / f"{_gname(g)}_{a:g}deg_{rho:g}")
