@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import jaxregolith  # noqa: E402
 from jaxregolith import dem  # noqa: E402
 import jaxregolith.dem.neighbors  # noqa: E402,F401
-from jaxregolith.dem.integrate import _rollout_jit  # noqa: E402
+
 
 D = 3e-3
 R = D / 2
@@ -121,7 +121,7 @@ def time_forward(settled, dtype, rolling, cohesion, steps, relax_steps, devices=
     if relax_steps:
         state = dem.simulate(state, params, cfg, walls, relax_steps, chunk=relax_steps).state
     for _attempt in range(4):
-        run = _rollout_jit.lower(state, params, cfg, walls, n_steps=steps).compile()
+        run = dem.rollout_jit.lower(state, params, cfg, walls, n_steps=steps).compile()
         t0 = time.perf_counter()
         c0 = time.process_time()
         s, out = run(state, params, walls)

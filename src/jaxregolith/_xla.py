@@ -73,6 +73,11 @@ class _LazyJit:
     def lower(self, *args, **kwargs):
         return self._get().lower(*args, **kwargs)
 
+    def _cache_size(self) -> int:
+        """How many compiled versions the jitted function holds (0 before its first call):
+        ``jax.jit``'s own count, for one-compile-per-shape tests."""
+        return 0 if self._jitted is None else self._jitted._cache_size()
+
 
 def jit(fun=None, **kwargs):
     """``jax.jit`` with :func:`compiler_options`; usable as ``jit(f, ...)`` or ``@jit(...)``."""

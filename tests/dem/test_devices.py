@@ -19,7 +19,7 @@ SCRIPT = textwrap.dedent(r"""
     import jax.numpy as jnp
     import numpy as np
     from jaxregolith import dem
-    import jaxregolith.dem.integrate as I
+    import jaxregolith.dem.forces as I
     from jaxregolith.dem import neighbors
     from jaxregolith.dem.validate import RADIUS, _lattice, uniform_params
 
@@ -106,7 +106,7 @@ SCRIPT = textwrap.dedent(r"""
         e, mu, gam = theta
         p = replace(params, pp=replace(params.pp, restitution=e, static_friction=mu,
                                        surface_energy=gam))
-        fin, o = I.rollout(starts[cfg.devices], p, cfg, walls, n_steps=60)
+        fin, o = dem.rollout(starts[cfg.devices], p, cfg, walls, n_steps=60)
         return jnp.sum(fin.particles.pos[:, 2]) + 1e-3 * jnp.sum(o.wall_force[:, 0, 2])
 
     theta = jnp.asarray([0.5, 0.5, 0.05])

@@ -120,13 +120,18 @@ def test_pair_blocks_give_the_same_forces_and_trajectory(reference_run):
 
 def test_second_run_does_not_recompile(reference_run):
     _, (state, params, cfg, walls) = reference_run
-    before = dem.trace_count()
+    dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
+    before = dem.rollout_jit._cache_size()
+    assert before >= 1
     dem.simulate(state, params, cfg, walls, N_STEPS, chunk=CHUNK)
     # new parameter values, same shapes: no new trace either
     p2 = uniform_params(restitution=0.6, static_friction=0.4, rolling_friction=0.2,
                         gravity=(0.0, 0.0, -1.633))
     dem.simulate(state, p2, cfg, walls, N_STEPS, chunk=CHUNK)
-    assert dem.trace_count() == before
+    assert dem.rollout_jit._cache_size() == before
+    # a new chunk length is a new shape: one more compile (the count can fail)
+    dem.simulate(state, p2, cfg, walls, N_STEPS, chunk=CHUNK // 2)
+    assert dem.rollout_jit._cache_size() == before + 1
 
 
 def test_divergence_reported_with_step(reference_run):
@@ -306,7 +311,7 @@ def test_prefix_of_the_pair_blocks_gives_the_same_run(monkeypatch, fractions):
     # with the threshold lowered, the force loop computes only a prefix of every block when
     # the real pairs fit in it (0.9 of this list's blocks: they do; 0.05: they do not, and the
     # whole blocks are computed): the run must be the one over the whole list
-    import jaxregolith.dem.integrate as integrate
+    import jaxregolith.dem.forces as forces
 
     state, params, cfg, walls = _scene(**CAP)
 
@@ -315,8 +320,8 @@ def test_prefix_of_the_pair_blocks_gives_the_same_run(monkeypatch, fractions):
         return f(state, params, walls)
 
     ref_state, ref_out = run()
-    monkeypatch.setattr(integrate, "PREFIX_MIN_SLOTS", 1)
-    monkeypatch.setattr(integrate, "PREFIX_FRACTIONS", fractions)
+    monkeypatch.setattr(forces, "PREFIX_MIN_SLOTS", 1)
+    monkeypatch.setattr(forces, "PREFIX_FRACTIONS", fractions)
     st, out = run()
     real = int(jnp.max(jnp.sum(ref_state.pairs.i < state.particles.n)))
     assert real > 0

@@ -31,9 +31,12 @@ devices). Runs on different device counts agree to round-off, which a granular f
 ``JAXREGOLITH_CPU_DEVICES=1`` reproduces a one-device run.
 
 Modules: :mod:`.materials` (parameters, Table 5 preset), :mod:`.contact` (pure pair laws),
-:mod:`.state`, :mod:`.neighbors` (cell list, half pair list, overflow), :mod:`.boundaries`
-(box, walls), :mod:`.integrate` (step, rollouts, driver, time step), :mod:`.validate`
-(the analytic validation cases).
+:mod:`.state`, :mod:`.neighbors` (cell list, half pair list, overflow) and :mod:`.wall_lists`,
+:mod:`.boundaries` (box, minimum image, walls), :mod:`.config` (static configuration, time
+step), :mod:`.forces` (pair loop, walls), :mod:`.integrate` (step, rollouts: the pure core),
+:mod:`.driver` (chunked runs, overflow and divergence handling, progress, checkpoints),
+:mod:`.validate` (the analytic validation cases). Tool bodies are built by the scenes that use
+them (the paper's shovel: :mod:`jaxregolith.scenes.shovel_body`).
 
 Extension points (for the excavation test bed)
 ----------------------------------------------
@@ -62,32 +65,29 @@ Extension points (for the excavation test bed)
     them as numpy arrays.
 """
 
-from jaxregolith.dem.boundaries import Box, Plane, Wall, WallContact, floor
-from jaxregolith.dem.contact import Features, contact_law
-from jaxregolith.dem.integrate import (
+from jaxregolith._xla import compiler_options, cpu_devices
+from jaxregolith.dem.boundaries import Box, Plane, Wall, WallContact, floor, minimum_image
+from jaxregolith.dem.config import (
     DEFAULT_DT_FRACTION,
     MAX_DT_FRACTION,
     DEMConfig,
+    check_timestep,
+    hertz_contact_time,
+    make_config,
+    rayleigh_time,
+    suggest_timestep,
+)
+from jaxregolith.dem.contact import Features, contact_law
+from jaxregolith.dem.driver import (
     DEMDivergenceError,
     SimulationResult,
-    StepOutput,
-    check_timestep,
-    compute_forces,
-    energy,
-    hertz_contact_time,
-    init_state,
     load_state,
-    reconfigure,
-    make_config,
-    pair_shards,
-    rayleigh_time,
-    rollout,
+    rollout_jit,
     save_state,
     simulate,
-    step,
-    suggest_timestep,
-    trace_count,
 )
+from jaxregolith.dem.forces import StepOutput, compute_forces, pair_shards
+from jaxregolith.dem.integrate import energy, init_state, reconfigure, rollout, step
 from jaxregolith.dem.materials import (
     DEMParams,
     Elastic,
@@ -98,18 +98,17 @@ from jaxregolith.dem.materials import (
     pair_material,
     table5_params,
 )
-from jaxregolith._xla import compiler_options, cpu_devices
 from jaxregolith.dem.state import DEMState, PairList, Particles, make_particles, mass_and_inertia, sort_by_cell
 
 __all__ = [
-    "Box", "Plane", "Wall", "WallContact", "floor",
+    "Box", "Plane", "Wall", "WallContact", "floor", "minimum_image",
     "Features", "contact_law",
     "DEFAULT_DT_FRACTION", "MAX_DT_FRACTION", "DEMConfig", "DEMDivergenceError",
     "SimulationResult", "StepOutput", "check_timestep", "compute_forces", "energy",
     "hertz_contact_time", "init_state", "load_state", "make_config", "pair_shards",
     "rayleigh_time",
-    "reconfigure", "rollout",
-    "save_state", "simulate", "step", "suggest_timestep", "trace_count",
+    "reconfigure", "rollout", "rollout_jit",
+    "save_state", "simulate", "step", "suggest_timestep",
     "DEMParams", "Elastic", "Interaction", "PairMaterial", "WallMaterial", "effective_moduli",
     "pair_material", "table5_params",
     "DEMState", "PairList", "Particles", "make_particles", "mass_and_inertia", "sort_by_cell",

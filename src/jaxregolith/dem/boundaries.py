@@ -17,11 +17,27 @@ from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxregolith.dem.contact import safe_sqrt
 from jaxregolith.errors import InputError
 
-__all__ = ["Box", "WallContact", "Wall", "Plane"]
+__all__ = ["Box", "WallContact", "Wall", "Plane", "floor", "minimum_image"]
+
+
+def _image(c, length, xp=jnp):
+    """The minimum image c - L round(c / L) of a displacement component along a period L."""
+    return c - length * xp.round(c / length)
+
+
+def minimum_image(d, period):
+    """Minimum-image displacements ``d`` [..., 3] for a box of ``period`` [3] (the box lengths,
+    0 along directions that are not periodic); NumPy arrays in, NumPy out (float64 host-side
+    geometry), else JAX. :meth:`Box.displacement` is the static-configuration form."""
+    xp = np if isinstance(d, np.ndarray) else jnp
+    per = xp.asarray(period, dtype=d.dtype)
+    on = per > 0
+    return xp.where(on, _image(d, xp.where(on, per, 1.0), xp), d)
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,11 @@ class Box:
     def length(self) -> tuple:
         return tuple(h - l for h, l in zip(self.hi, self.lo))
 
+    @property
+    def period(self) -> tuple:
+        """Box lengths along the periodic directions, 0 along the others (:func:`minimum_image`)."""
+        return tuple(s if p else 0.0 for s, p in zip(self.length, self.periodic))
+
     def displacement(self, xi, xj, axis: int = -1):
         """Minimum-image displacement x_j - x_i (periodic directions wrapped).
 
@@ -67,8 +88,7 @@ class Box:
         for k in range(3):
             c = dx[k] if axis == 0 else dx[..., k]
             if self.periodic[k]:
-                length = self.length[k]
-                c = c - length * jnp.round(c / length)
+                c = _image(c, self.length[k])
             cols.append(c)
         return jnp.stack(cols, axis=axis)
 

@@ -4,7 +4,7 @@ The pattern is jax-md's (``partition.py``): a non-jitted :func:`allocate` choose
 the data, a jitted :func:`rebuild` refills a list of fixed capacity, and overflow is reported,
 never hidden: a build records how many pair slots (``needed``) and cell slots (``cell_needed``)
 it would have used, so ``PairList.overflow`` is exact, and the driver
-(:func:`jaxregolith.dem.integrate.simulate`) reallocates and redoes the affected steps.
+(:func:`jaxregolith.dem.driver.simulate`) reallocates and redoes the affected steps.
 
 * Cells: side >= cut-off + skin (at least 3 per periodic direction); particles are binned with
   a sort, so the build costs O(N log N) for the sort and O(N) for the candidates (a half
@@ -24,7 +24,8 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
 * Walls: a plane wall with no list of its own gets one here (:func:`listed_walls`), built with
   the pairs: the mobile particles whose gap to it is under skin + the particle--wall JKR
   range; only those are tested against it until the next build (a settled bed's floor touches
-  one layer, and testing every particle against it cost ~10% of a step on the benchmark bed).
+  one layer, and testing every particle against it cost ~10% of a step on the benchmark bed;
+  :mod:`.wall_lists`).
   The list stays complete: a build comes before any particle moves skin/2 and, for a moving
   plane, before the plane moves skin/2 along its normal (:func:`needs_rebuild`). Capacity and
   overflow as for the pairs.
@@ -42,8 +43,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import _xla
-from jaxregolith.dem.boundaries import Box, Plane
+from jaxregolith.dem.boundaries import Box
 from jaxregolith.dem.state import PairList
+from jaxregolith.dem.wall_lists import build_wall_list, listed_walls, wall_lists
 from jaxregolith.errors import InputError
 
 __all__ = [
@@ -341,38 +343,6 @@ def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int,
     return tuple(jnp.where(found, h[:, idx_c], jnp.zeros((), h.dtype)) for h in old_hist)
 
 
-def listed_walls(walls) -> tuple:
-    """Which walls get an engine-made candidate list: :class:`Plane` walls without one of
-    their own (``candidates`` None). Other walls (tools, bodies) test every particle or use
-    the list their scene gives them."""
-    return tuple(isinstance(w, Plane) and w.candidates is None for w in walls)
-
-
-def build_wall_list(wall, pos, radius, mobile, t, margin, capacity: int):
-    """Indices [capacity] of the mobile particles whose gap to ``wall`` at time ``t`` is under
-    ``margin`` (padding N), and how many there are (int32; > capacity: overflow)."""
-    n = pos.shape[0]
-    overlap = wall.contacts(pos, radius, t).overlap  # [N, S]
-    near = mobile & jnp.any(overlap > -margin, axis=1)
-    idx = jnp.nonzero(near, size=capacity, fill_value=n)[0].astype(jnp.int32)
-    return idx, jnp.sum(near, dtype=jnp.int32)
-
-
-def _wall_lists(pairs: PairList, walls, pos, radius, mobile, t, margin, wall_capacity):
-    """(wall_idx, wall_needed) for ``walls`` with the capacities ``wall_capacity`` (0: none)."""
-    idx, needed = [], []
-    for w, cap in enumerate(wall_capacity):
-        old_need = pairs.wall_needed[w] if w < len(pairs.wall_needed) else jnp.int32(0)
-        if cap and w < len(walls):
-            i, cnt = build_wall_list(walls[w], pos, radius, mobile, t, margin, cap)
-            idx.append(i)
-            needed.append(jnp.maximum(old_need, cnt))
-        else:
-            idx.append(jnp.zeros((0,), jnp.int32))
-            needed.append(jnp.asarray(old_need, jnp.int32))
-    return tuple(idx), tuple(needed)
-
-
 def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
             cell_capacity: int | None = None, blocks: int | None = None, *, walls=(),
             radius=None, t=0.0, wall_margin: float = 0.0,
@@ -392,7 +362,7 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
                              pairs.blocks)
     if any(wall_capacity) and radius is None:
         raise InputError("rebuild: radius is needed to build the wall lists")
-    wall_idx, wall_needed = _wall_lists(pairs, walls, pos, radius, mobile, t, wall_margin,
+    wall_idx, wall_needed = wall_lists(pairs, walls, pos, radius, mobile, t, wall_margin,
                                         wall_capacity)
     return PairList(
         i=i,

@@ -40,15 +40,10 @@ import numpy as np
 
 from jaxregolith.dem.boundaries import Box, floor
 from jaxregolith.dem.contact import jkr_critical_overlap
-from jaxregolith.dem.integrate import (
-    compute_forces,
-    energy,
-    hertz_contact_time,
-    init_state,
-    make_config,
-    rayleigh_time,
-    simulate,
-)
+from jaxregolith.dem.config import hertz_contact_time, make_config, rayleigh_time
+from jaxregolith.dem.driver import simulate
+from jaxregolith.dem.forces import compute_forces
+from jaxregolith.dem.integrate import energy, init_state
 from jaxregolith.dem.materials import DEMParams, Elastic, Interaction, WallMaterial, effective_moduli
 from jaxregolith.dem.state import make_particles, mass_and_inertia
 

@@ -1,0 +1,179 @@
+"""The driver around the pure core: chunked runs with the safety net, progress, checkpoints.
+
+:func:`simulate` runs :func:`~jaxregolith.dem.integrate.rollout` in jitted chunks
+(:data:`rollout_jit`) and handles what a pure function cannot: a neighbour- or wall-list
+overflow is reallocated and the chunk redone; a non-finite step raises
+:class:`DEMDivergenceError` with the last finite state; a tqdm bar shows progress; the state
+can be saved after every chunk (:func:`save_state` / :func:`load_state`).
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from dataclasses import replace
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxregolith import _xla
+from jaxregolith.dem import neighbors
+from jaxregolith.dem.config import DEMConfig, check_timestep
+from jaxregolith.dem.forces import StepOutput
+from jaxregolith.dem.integrate import _wall_args, rollout
+from jaxregolith.dem.materials import DEMParams
+from jaxregolith.dem.state import OK, DEMState
+from jaxregolith.errors import InputError
+
+__all__ = [
+    "DEMDivergenceError",
+    "SimulationResult",
+    "simulate",
+    "rollout_jit",
+    "save_state",
+    "load_state",
+]
+
+
+class DEMDivergenceError(FloatingPointError):
+    """A step produced a non-finite state. ``.step`` is its number, ``.state`` the last good one."""
+
+    def __init__(self, message, step, state=None):
+        super().__init__(message)
+        self.step = step
+        self.state = state
+
+
+
+#: :func:`~jaxregolith.dem.integrate.rollout` compiled with the engine's XLA options
+#: (:func:`jaxregolith.dem.compiler_options`); ``config``, ``n_steps`` and
+#: ``checkpoint_every`` are static. :func:`simulate` runs it chunk by chunk; its
+#: ``_cache_size()`` counts the compiles (one per shape and configuration).
+rollout_jit = _xla.jit(rollout, static_argnames=("config", "n_steps", "checkpoint_every"))
+
+
+class SimulationResult(NamedTuple):
+    """What :func:`simulate` returns.
+
+    Attributes:
+      state: final :class:`DEMState`. outputs: StepOutput of numpy arrays, stacked over all
+      steps. reallocations: how many times the pair/cell capacity was grown.
+    """
+
+    state: DEMState
+    outputs: StepOutput
+    reallocations: int
+
+
+def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_steps: int = 1,
+             *, chunk: int = 1000, progress: bool = False, checkpoint_path=None,
+             on_chunk: Callable[[DEMState, StepOutput], Any] | None = None,
+             max_reallocations: int = 20, growth: float = 1.25) -> SimulationResult:
+    """Run ``n_steps`` in jitted chunks of ``chunk`` steps, with the safety net around them.
+
+    * Overflow: if a chunk's pair list or cell list overflowed, its capacities are grown to the
+      measured need x ``growth``, the list is reallocated at the chunk's start state (history
+      carried over) and the chunk is redone. The result equals a run with enough capacity.
+    * Divergence: a non-finite step raises :class:`DEMDivergenceError` naming the step.
+    * ``progress``: a tqdm bar over steps. ``checkpoint_path``: the state is saved there
+      (:func:`save_state`) after every chunk. ``on_chunk(state, outputs)``: called per chunk.
+
+    Parameters and dt are validated first (ValueError naming the offending value).
+    """
+    if n_steps < 0 or chunk < 1:
+        raise InputError(f"n_steps = {n_steps} must be >= 0 and chunk = {chunk} >= 1")
+    params.validate()
+    check_timestep(config.dt, params, state.particles.radius)
+    walls = tuple(walls)
+    for w in walls:
+        if w.material not in params.walls:
+            raise InputError(
+                f"wall material {w.material!r} is not in params.walls (have: "
+                f"{', '.join(params.walls) or 'none'})"
+            )
+    bar = None
+    if progress:
+        bar = tqdm(total=n_steps, unit="step", desc="DEM")
+    outs = []
+    reallocs = 0
+    done = 0
+    try:
+        while done < n_steps:
+            k = min(chunk, n_steps - done)
+            new, out = rollout_jit(state, params, config, walls, n_steps=k)
+            if bool(new.pairs.overflow):
+                wneed = [int(x) for x in new.pairs.wall_needed]
+                if reallocs >= max_reallocations:
+                    raise RuntimeError(
+                        f"neighbour list still overflows after {reallocs} reallocations "
+                        f"(needs {int(new.pairs.needed)} pairs, {int(new.pairs.cell_needed)} per "
+                        f"cell, {wneed} on the wall lists)"
+                    )
+                reallocs += 1
+                cap = max(state.pairs.capacity,
+                          int(math.ceil(int(new.pairs.needed) * growth)))
+                ccap = max(state.pairs.cell_capacity,
+                           int(math.ceil(int(new.pairs.cell_needed) * growth)))
+                wcap = tuple(max(c, int(math.ceil(w * growth))) if c else 0
+                             for c, w in zip(state.pairs.wall_capacity, wneed))
+                wargs = _wall_args(config, walls, state.particles,
+                                   t=float(state.step) * config.dt, wall_capacity=wcap)
+                if not any(wcap):
+                    wargs = {}
+                # the blocks are chosen again for the grown capacity (a bed poured from a
+                # sparse lattice started with a list of one block, and kept it)
+                pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
+                                           config.box, config.list_cutoff, old=state.pairs,
+                                           capacity=cap, cell_capacity=ccap,
+                                           blocks=config.pair_blocks or "auto",
+                                           devices=config.devices, **wargs)
+                state = replace(state, pairs=pairs)
+                continue  # redo this chunk from its start state
+            bad = int(new.bad_step)
+            if bad != OK:
+                # redo the chunk up to the step before the bad one: the last finite state
+                last = state
+                m = bad - 1 - int(state.step)
+                if m > 0:
+                    last, _ = rollout_jit(state, params, config, walls, n_steps=m)
+                raise DEMDivergenceError(
+                    f"the state became non-finite at step {bad} (t = {bad * config.dt:g} s); "
+                    f"the last finite state is kept. Reduce dt (now {config.dt:g} s) or check "
+                    "the parameters and the initial overlaps",
+                    step=bad,
+                    state=last,
+                )
+            state = new
+            done += k
+            outs.append(jax.tree_util.tree_map(np.asarray, out))
+            if bar is not None:
+                bar.update(k)
+            if checkpoint_path is not None:
+                save_state(checkpoint_path, state)
+            if on_chunk is not None:
+                on_chunk(state, out)
+    finally:
+        if bar is not None:
+            bar.close()
+    if outs:
+        outputs = StepOutput(*[np.concatenate(x, axis=0) for x in zip(*outs)])
+    else:
+        outputs = None
+    return SimulationResult(state, outputs, reallocs)
+
+
+def save_state(path, state: DEMState) -> None:
+    """Write a state to ``path`` (numpy arrays and the pytree structure, via pickle)."""
+    leaves, treedef = jax.tree_util.tree_flatten(state)
+    with open(path, "wb") as fh:
+        pickle.dump({"treedef": treedef, "leaves": [np.asarray(x) for x in leaves]}, fh)
+
+
+def load_state(path) -> DEMState:
+    """Read a state written by :func:`save_state` (only load files you wrote yourself)."""
+    with open(path, "rb") as fh:
+        blob = pickle.load(fh)
+    return jax.tree_util.tree_unflatten(blob["treedef"], [jnp.asarray(x) for x in blob["leaves"]])
