@@ -42,21 +42,23 @@ def main(argv=None) -> int:
     import numpy as np
 
     from jaxregolith.scenes import excavation as ex
+    from jaxregolith.scenes.bed_cache import prepare_bed
+    from jaxregolith.scenes.dig import run_sweep
 
     angle = args.entry_angle or (10.0 if args.scale == "tiny" else 25.0)
     margins = [float(m) for m in args.margins.split(",") if m.strip()]
     base = ex.make_scene(angle, args.bulk_density, args.gravity, args.scale, cull_margin_d=None)
     t0 = time.perf_counter()
-    bed = ex.prepare_bed(base, cache_dir=args.cache)
+    bed = prepare_bed(base, cache_dir=args.cache)
     print(f"bed: {bed.n} particles, solid fraction {bed.solid_fraction:.4f} "
           f"({time.perf_counter() - t0:.1f} s incl. cache)", flush=True)
 
     def run(margin_d, pair_blocks=None):
         sc = replace(base, cull_margin=None if margin_d is None else margin_d * 2 * base.bed.radius_mean,
                      pair_blocks=pair_blocks)
-        ex.run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
+        run_sweep(sc, bed, stop_after_samples=1)  # compile outside the timing
         t = time.perf_counter()
-        res = ex.run_sweep(sc, bed)
+        res = run_sweep(sc, bed)
         return res, time.perf_counter() - t
 
     full, t_full = run(None)

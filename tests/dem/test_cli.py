@@ -31,17 +31,15 @@ def test_dem_has_validate_subcommand():
     assert args.func is not None and args.case is None
 
 
-def test_dem_excavate_extension_hook(monkeypatch):
-    import sys
-    import types
-
-    mod = types.ModuleType("jaxregolith.cli.dem_excavate")
-
-    def register(dem_sub):
-        p = dem_sub.add_parser("excavate")
-        p.set_defaults(func=lambda args: 0)
-
-    mod.register = register
-    monkeypatch.setitem(sys.modules, "jaxregolith.cli.dem_excavate", mod)
-    args = build_parser().parse_args(["dem", "excavate"])
-    assert args.func(args) == 0
+def test_dem_lists_its_sub_commands(capsys):
+    """``jaxregolith dem --help`` lists every DEM sub-command, each with a help line."""
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["dem", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for name in ("validate", "excavate", "study"):
+        assert name in out
+    for name in ("excavate", "study"):
+        args = build_parser().parse_args(["dem", name, "--out", "x"] + (
+            ["--entry-angle", "25", "--bulk-density", "1524"] if name == "excavate" else []))
+        assert args.func.__module__ == "jaxregolith.cli.dem_excavate"

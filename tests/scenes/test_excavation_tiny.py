@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 from jaxregolith.excavation import kinematics
+from jaxregolith.scenes import bed as bed_mod
 from jaxregolith.scenes import excavation as ex
+from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.dig import run_sweep
 
 ENTRY = 10.0
 
@@ -29,23 +32,23 @@ def scene():
 
 @pytest.fixture(scope="module")
 def bed(scene, cache):
-    return ex.prepare_bed(scene, cache_dir=cache)
+    return prepare_bed(scene, cache_dir=cache)
 
 
 @pytest.fixture(scope="module")
 def culled(scene, bed):
-    return ex.run_sweep(scene, bed)
+    return run_sweep(scene, bed)
 
 
 @pytest.fixture(scope="module")
 def full(scene, bed):
     from dataclasses import replace
 
-    return ex.run_sweep(replace(scene, cull_margin=None), bed)
+    return run_sweep(replace(scene, cull_margin=None), bed)
 
 
 def test_bed_reaches_the_bulk_density_the_paper_way(scene, bed):
-    assert bed.n == ex._bed.particle_count(scene.bed)
+    assert bed.n == bed_mod.particle_count(scene.bed)
     assert 0.3 < bed.solid_fraction < 0.7
     assert bed.bulk_density == pytest.approx(1524.0, rel=1e-12)
     assert bed.particle_density * bed.solid_fraction == pytest.approx(1524.0, rel=1e-12)
@@ -60,24 +63,48 @@ def test_particle_count_and_mass_conserved(culled, full, bed):
         assert res.info["below_floor"] == 0
 
 
-def test_torque_sign_and_magnitude(culled, full, scene, bed):
-    """The soil resists the rotation, and the peak torque is within two decades of the paper's
-    model for a medium JLU-6 soil at the same entry angle (the tiny bed is 1-2 particles deep
-    and the shovel runs at 60 deg/s, so only the order of magnitude can be asked for)."""
-    import jax.numpy as jnp
+def _cohesive_energy_bound(scene, bed):
+    """An upper bound [J] on the energy JKR bonds can release as contacts form: each bond's
+    attractive force is at most the curve's minimum 3 pi Gamma R* and acts over less than
+    twice the critical separation |delta_c| (from delta_c to the overlap where the force turns
+    repulsive, which is smaller than |delta_c| on the JKR curve); a random packing holds
+    fewer than 6 contacts per particle, the floor and the scoop fewer than 2 more."""
+    from jaxregolith import dem
+    from jaxregolith.dem.contact import jkr_critical_overlap
 
-    from jaxregolith import params
-    from jaxregolith.excavation import ModelConfig, torque_curve
+    p = ex.scene_params(scene, bed.particle_density)
+    e_star, _ = dem.effective_moduli(p.particle, p.particle)
+    r_star = 0.5 * float(np.max(bed.radius))
+    gamma = scene.surface_energy
+    dc = abs(float(jkr_critical_overlap(r_star, float(e_star), gamma)[0]))
+    e_wall, _ = dem.effective_moduli(p.particle, p.walls["tool"].elastic)
+    dcw = abs(float(jkr_critical_overlap(2 * r_star, float(e_wall), gamma)[0]))
+    per_bond = 3 * np.pi * gamma * 2 * r_star * 2 * max(dc, dcw)
+    return 8 * bed.n * per_bond
 
+
+def test_torque_sign_and_energy_balance(culled, full, scene, bed):
+    """The soil resists the rotation, and the work the shovel does on it is at least the
+    potential energy it gains (energy conservation: the tool's work goes into the soil's
+    kinetic, potential, elastic and cohesive energy and into dissipation; the floor and the
+    frozen particles do no work). The bound is exact up to the elastic and JKR energies, which
+    are bounded here by the pull-off work of every contact that can form (below), and up to
+    the approach, where the parked scoop swings to the entry angle and may graze a surface
+    peak (the recorded torque starts at entry); the tiny bed's torque is a handful of contacts,
+    so a comparison with a continuum model is not asked for (the CPU-scale comparison is
+    notebook 02's)."""
+    g = 9.8
     for res in (culled, full):
         tq = res.torque_Nm
         assert np.all(np.isfinite(tq))
         assert np.mean(tq) > 0 and tq.max() > 0
-    op = params.Operation(entry_angle=jnp.asarray(scene.entry_angle),
-                          angular_speed=jnp.asarray(scene.angular_speed), gravity=jnp.asarray(9.8))
-    curve = torque_curve(ModelConfig(), params.soil_preset("medium"), params.shovel_preset(), op, 51)
-    t_model = float(np.max(np.asarray(curve.torque)))
-    assert 0.01 * t_model < full.peak_torque_Nm < 100 * t_model, (full.peak_torque_Nm, t_model)
+        mass = bed.particle_density * 4.0 / 3.0 * np.pi * bed.radius**3
+        d_pe = float(np.sum(mass * g * (res.final_pos[:, 2] - bed.pos[:, 2])))
+        slack = _cohesive_energy_bound(scene, bed)
+        print(f"work {res.work_J:.4g} J, potential energy gained {d_pe:.4g} J, "
+              f"cohesive bound {slack:.3g} J")
+        assert res.work_J > d_pe - slack, (res.work_J, d_pe, slack)
+        assert d_pe > 2 * slack  # the bound is not vacuous: the scoop lifted soil
     # the samples tile the sweep [-alpha, alpha]; depth follows the shared kinematics exactly
     assert culled.rotation_deg[0] == pytest.approx(-ENTRY + 0.5, abs=0.05)
     assert culled.rotation_deg[-1] < ENTRY
@@ -85,30 +112,46 @@ def test_torque_sign_and_magnitude(culled, full, scene, bed):
         np.radians(culled.rotation_deg), scene.entry_angle, 0.205), atol=1e-15)
 
 
-def test_culled_matches_full_within_stated_error(culled, full):
-    """Culling at a 4-diameter margin keeps the peak torque and the work over the
-    sweep within a factor of two of the full simulation's on this tiny bed, and integrates
-    fewer particles.
+def test_culling_freezes_only_soil_the_dig_leaves_at_rest(scene, culled, full, bed):
+    """What culling claims, checked exactly: the frozen particles do not move at all, fewer
+    particles are integrated, and the flow the scoop makes dies out before the frozen region
+    (the mobile particles within one diameter of the margin moved less than a tenth of a
+    diameter in the full run, so freezing them changes the boundary the flow sees, not the
+    flow). How much culling changes the torque is a statistical question, measured with
+    replicates at the CPU scale by benchmarks/excavation_culling.py (docs/culling.md): on
+    this bed two runs that differ only in float summation order already differ by ~50 %."""
+    from jaxregolith.scenes import shovel as sh
+    from jaxregolith.scenes.culling import select_particles
 
-    The bound is the tiny bed's own noise, not the culling error: the bed is 1-2 particles
-    deep, the scoop turns at 60 deg/s, and the torque is a handful of contacts. Only 54 of its
-    778 particles are frozen at 4 d, yet the differences were 30.5 % (peak) and 21.5 % (work) in
-    benchmarks/results/excavation_culling_tiny_m45.txt and 46 % (work) after a change of float
-    summation order alone (the pair list's blocks); two full runs that differed only in the
-    scoop's approach speed differed by 50 % in peak torque. What the bound catches is the
-    failure of a too-small margin, frozen soil jamming the scoop: +336 % (2 d) and +2185 % (1 d)
-    in peak torque in excavation_culling_tiny_m123.txt. The culling error at the CPU scale is
-    measured by benchmarks/excavation_culling.py --scale cpu (README)."""
     assert culled.mobile < full.mobile and culled.kept <= full.kept
-    assert abs(culled.work_J - full.work_J) / full.work_J < 1.0
-    assert abs(culled.peak_torque_Nm - full.peak_torque_Nm) / full.peak_torque_Nm < 1.0
+    tool = sh.paper_shovel(scene.entry_angle, surface_z=bed.surface_z,
+                           pivot_xy=(0.5 * bed.length, 0.5 * bed.width))
+    mobile, kept = select_particles(scene, bed, tool, 0.5 * float(np.max(bed.radius)))
+    moved = np.linalg.norm(culled.final_pos - bed.pos, axis=1)
+    assert np.all(moved[~mobile] == 0.0)
+    # distance of each particle to the swept volume: the band just inside the margin
+    x = jnp.asarray(bed.pos)
+    per = jnp.asarray([bed.length, bed.width, 0.0])
+    from jaxregolith.dem import minimum_image
+
+    dist = np.asarray(sh.swept_distance(tool, tool.pivot + minimum_image(x - tool.pivot, per),
+                                        -tool.entry_angle, tool.entry_angle))
+    d = 2 * scene.bed.radius_mean
+    band = (dist > scene.cull_margin - d) & (dist <= scene.cull_margin)
+    assert band.sum() > 10
+    moved_full = np.linalg.norm(full.final_pos - bed.pos, axis=1)
+    # the bed's own settling during the relaxation moves every particle a little: compare
+    # with the particles farthest from the scoop
+    far = dist >= np.quantile(dist, 0.9)
+    assert np.max(moved_full[band]) < 0.1 * d + np.max(moved_full[far]), (
+        np.max(moved_full[band]) / d, np.max(moved_full[far]) / d)
 
 
 def test_resume_gives_the_same_result(scene, bed, culled, tmp_path):
-    part = ex.run_sweep(scene, bed, checkpoint_dir=tmp_path, stop_after_samples=7,
+    part = run_sweep(scene, bed, checkpoint_dir=tmp_path, stop_after_samples=7,
                         checkpoint_every_s=1e9)
     assert part.info["samples"] == 7 and not part.info["complete"]
-    resumed = ex.run_sweep(scene, bed, checkpoint_dir=tmp_path)
+    resumed = run_sweep(scene, bed, checkpoint_dir=tmp_path)
     assert resumed.info["complete"]
     np.testing.assert_array_equal(resumed.torque_Nm, culled.torque_Nm)
     np.testing.assert_array_equal(resumed.final_pos, culled.final_pos)
@@ -123,9 +166,9 @@ def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, tmp_path):
     from dataclasses import replace
 
     n = 4
-    lists = ex.run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
+    lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
                          checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
-    every = ex.run_sweep(scene, bed, stop_after_samples=n, checkpoint_dir=tmp_path / "every",
+    every = run_sweep(scene, bed, stop_after_samples=n, checkpoint_dir=tmp_path / "every",
                          checkpoint_every_s=1e9)
     assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in every.info
     assert lists.info["wall_list_mean"] < lists.mobile

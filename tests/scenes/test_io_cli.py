@@ -27,16 +27,18 @@ def test_vtk_particles_and_mesh_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--entry-angle", "70", "--bulk-density", "1524"], ["entry angle", "70", "[1, 45]"]),
-    (["--entry-angle", "25", "--bulk-density", "90"], ["bulk density", "[500, 3000]"]),
-    (["--entry-angle", "25", "--bulk-density", "1524", "--gravity", "mars"], ["gravity", "mars"]),
+    (["--entry-angle", "70", "--bulk-density", "1524"], ["--entry-angle 70", "[1, 45]"]),
+    (["--entry-angle", "25", "--bulk-density", "90"], ["--bulk-density 90", "[500, 3000]"]),
+    (["--entry-angle", "25", "--bulk-density", "1524", "--gravity", "mars"], ["--gravity", "mars"]),
 ])
 def test_cli_errors(tmp_path, capsys, argv, words):
     rc = main(["dem", "excavate", *argv, "--out", str(tmp_path / "o"), "--scale", "tiny"])
     err = capsys.readouterr().err
     assert rc == 2
+    assert err.startswith("jaxregolith dem excavate: error: ") and err.count("\n") == 1, err
     for w in words:
         assert w in err
+    assert not (tmp_path / "o").exists()  # rejected input leaves nothing behind
 
 
 def test_scale_report_numbers():

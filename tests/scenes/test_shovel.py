@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxregolith.excavation import kinematics
 from jaxregolith.scenes import shovel as sh
 
 L, W, LEN = 0.205, 0.04, 0.145
@@ -24,14 +25,19 @@ def test_pivot_height_and_entry_exit_on_surface(tool):
         tip = np.asarray(sh.tip_position(tool, jnp.asarray(theta)))
         assert tip[2] == pytest.approx(0.05, abs=1e-15)
         assert tip[0] == pytest.approx(0.1 + L * math.sin(theta), abs=1e-15)
-    assert float(sh.tip_depth(tool, jnp.asarray(0.0))) == pytest.approx(L * (1 - math.cos(a)), abs=1e-15)
+    tip0 = np.asarray(sh.tip_position(tool, jnp.asarray(0.0)))
+    assert 0.05 - tip0[2] == pytest.approx(L * (1 - math.cos(a)), abs=1e-15)
 
 
-def test_rotation_law_and_duration(tool):
-    a, w = math.radians(25.0), math.radians(10.0)
-    assert float(sh.sweep_duration(tool)) == pytest.approx(2 * a / w, rel=1e-14)
-    t = jnp.linspace(0.0, 5.0, 7)
-    np.testing.assert_allclose(sh.rotation_at(tool, t), -a + w * np.asarray(t), rtol=0, atol=1e-15)
+def test_dimensions_come_from_table1():
+    """The scenes' one source of the tool's size is Table 1 (data/tables), as the analytic
+    model reads it."""
+    from jaxregolith import params
+
+    dims = sh.paper_dimensions()
+    assert dims == (W, LEN, L)
+    tool = params.shovel_preset()
+    assert (float(tool.width), float(tool.length), float(tool.radius)) == tuple(dims)
 
 
 def test_tip_on_circle_and_depth_formula(tool):
@@ -39,7 +45,11 @@ def test_tip_on_circle_and_depth_formula(tool):
     tip = sh.tip_position(tool, th)
     r = jnp.linalg.norm((tip - tool.pivot)[:, [0, 2]], axis=1)
     np.testing.assert_allclose(r, L, rtol=1e-14)
-    np.testing.assert_allclose(0.05 - tip[:, 2], sh.tip_depth(tool, th), atol=1e-15)
+    a = float(tool.entry_angle)
+    np.testing.assert_allclose(0.05 - tip[:, 2], L * (np.cos(th) - math.cos(a)), atol=1e-15)
+    inside = np.abs(np.asarray(th)) <= a
+    np.testing.assert_allclose((0.05 - tip[:, 2])[inside],
+                               kinematics.depth(th, a, L)[inside], atol=1e-15)
 
 
 def test_point_velocity_is_rigid_rotation(tool):

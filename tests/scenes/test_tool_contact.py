@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxregolith.dem.bodies import ShovelBody
+from jaxregolith.scenes.shovel_body import ShovelBody
 from jaxregolith.scenes import shovel as sh
 
 L, R = 0.205, 0.003

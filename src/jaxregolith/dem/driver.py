@@ -35,6 +35,8 @@ __all__ = [
     "rollout_jit",
     "save_state",
     "load_state",
+    "state_to_arrays",
+    "state_from_arrays",
 ]
 
 
@@ -165,15 +167,24 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
     return SimulationResult(state, outputs, reallocs)
 
 
-def save_state(path, state: DEMState) -> None:
-    """Write a state to ``path`` (numpy arrays and the pytree structure, via pickle)."""
+def state_to_arrays(state: DEMState) -> dict:
+    """The state as plain NumPy arrays and its pytree structure (picklable)."""
     leaves, treedef = jax.tree_util.tree_flatten(state)
+    return {"treedef": treedef, "leaves": [np.asarray(x) for x in leaves]}
+
+
+def state_from_arrays(blob: dict) -> DEMState:
+    """Inverse of :func:`state_to_arrays`."""
+    return jax.tree_util.tree_unflatten(blob["treedef"], [jnp.asarray(x) for x in blob["leaves"]])
+
+
+def save_state(path, state: DEMState) -> None:
+    """Write a state to ``path`` (:func:`state_to_arrays`, via pickle)."""
     with open(path, "wb") as fh:
-        pickle.dump({"treedef": treedef, "leaves": [np.asarray(x) for x in leaves]}, fh)
+        pickle.dump(state_to_arrays(state), fh)
 
 
 def load_state(path) -> DEMState:
     """Read a state written by :func:`save_state` (only load files you wrote yourself)."""
     with open(path, "rb") as fh:
-        blob = pickle.load(fh)
-    return jax.tree_util.tree_unflatten(blob["treedef"], [jnp.asarray(x) for x in blob["leaves"]])
+        return state_from_arrays(pickle.load(fh))

@@ -33,8 +33,11 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.stats import norm as _norm
+from tqdm.auto import tqdm
+
+from jaxregolith import dem
 from jaxregolith.errors import InputError
+from jaxregolith.scenes.measure import solid_fraction, surface_height_grid
 
 __all__ = [
     "BedSpec",
@@ -234,8 +237,6 @@ class Bed:
 
 def measure_packing(pos, radius, length, width, cell):
     """(solid fraction, core solid fraction, mean surface height) of a bed on a floor at z = 0."""
-    from jaxregolith.scenes.measure import solid_fraction, surface_height_grid
-
     pos = jnp.asarray(pos)
     radius = jnp.asarray(radius)
     h, _, _ = surface_height_grid(pos, radius, (0.0, 0.0), (length, width), cell, 0.0)
@@ -255,18 +256,15 @@ def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
 
     ``params``: :class:`jaxregolith.dem.DEMParams` (its density is the pour's particle density;
     with ``method="paper"`` the returned bed's ``particle_density`` is then set to
-    ``bulk_density / solid_fraction``, the bed's geometry unchanged). Settled: the largest
-    particle speed is below ``settle_speed`` [m/s] (checked every ``segment_time`` s of
-    simulated time), or ``max_time`` is reached (a ``RuntimeError`` then says how fast the
-    fastest particle still moves).
+    ``bulk_density / solid_fraction``, the bed's geometry unchanged). Settled: 99 % of the
+    particles move slower than ``settle_speed`` [m/s] (checked every ``segment_time`` s of
+    simulated time); if ``max_time`` is reached first a ``RuntimeError`` says how fast they
+    still move.
 
     With ``method="compaction"`` the settled bed is pressed by a lid moving down at 0.05 m/s
     until its mean height gives the target solid fraction, the lid is lifted away and the bed
-    relaxes (``ValueError`` if the pour is already denser than the target).
+    relaxes (``InputError`` if the pour is already denser than the target).
     """
-    from jaxregolith import dem
-    from jaxregolith.dem import integrate
-
     spec.validate()
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
     key_r, key_x = jax.random.split(jax.random.PRNGKey(spec.seed))
@@ -279,31 +277,20 @@ def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
     x, top = lattice_positions(key_x, n, spec, dtype=dtype)
     box = dem.Box((0.0, 0.0, 0.0), (spec.length, spec.width, top + 4 * spec.radius_max),
                   (True, True, False))
-    dt = integrate.suggest_timestep(params, r, dt_fraction)
+    dt = dem.suggest_timestep(params, r, dt_fraction)
     cfg = dem.make_config(dt, box, r, params, rolling=rolling, cohesion=cohesion)
     walls = (dem.floor(0.0, dtype=dtype),)
     state = dem.init_state(dem.make_particles(x, r), params, cfg, walls)
     seg = max(int(round(segment_time / dt)), 1)
-    steps = 0
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=int(max_time / dt), unit="step", desc="pour")
+    bar = tqdm(total=int(max_time / dt), unit="step", desc="pour") if progress else None
     try:
-        while True:
-            state = dem.simulate(state, params, cfg, walls, n_steps=seg, chunk=seg).state
-            steps += seg
-            if bar is not None:
-                bar.update(seg)
-            vmax = float(jnp.percentile(jnp.linalg.norm(state.particles.vel, axis=1), 99.0))
-            if vmax < settle_speed:
-                break
-            if steps * dt >= max_time:
-                raise RuntimeError(
-                    f"the bed did not settle within max_time = {max_time:g} s: 1 % of the "
-                    f"particles still move faster than {vmax:.3g} m/s (settle_speed = "
-                    f"{settle_speed:g} m/s)")
+        state, steps, vmax = _settle(state, params, cfg, walls, 0, seg, settle_speed, max_time,
+                                     bar)
+        if vmax >= settle_speed:
+            raise RuntimeError(
+                f"the bed did not settle within max_time = {max_time:g} s: 1 % of the "
+                f"particles still move faster than {vmax:.3g} m/s (settle_speed = "
+                f"{settle_speed:g} m/s)")
         if spec.method == "compaction":
             state, steps = _compact(spec, state, params, cfg, walls, steps, seg, settle_speed,
                                     max_time)
@@ -324,8 +311,6 @@ def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
 
 def _compact(spec, state, params, cfg, walls, steps, seg, settle_speed, max_time):
     """Press a lid down until the target solid fraction, then remove it and relax."""
-    from jaxregolith import dem
-
     dt = cfg.dt
     pos = np.asarray(state.particles.pos)
     rad = np.asarray(state.particles.radius)
@@ -364,12 +349,21 @@ def _compact(spec, state, params, cfg, walls, steps, seg, settle_speed, max_time
     st = dem.init_state(state2.particles, params, cfg, walls3)
     st = dem.simulate(st, params, cfg, walls3, n_steps=seg * 5, chunk=seg).state
     steps += 5 * seg
-    # lift the lid away and relax
+    # lift the lid away and relax (until settled, or until max_time of the whole pour)
     st = dem.init_state(st.particles, params, cfg, walls)
-    while True:
-        st = dem.simulate(st, params, cfg, walls, n_steps=seg, chunk=seg).state
-        steps += seg
-        vmax = float(jnp.percentile(jnp.linalg.norm(st.particles.vel, axis=1), 99.0))
-        if vmax < settle_speed or steps * dt >= max_time:
-            break
+    st, steps, _ = _settle(st, params, cfg, walls, steps, seg, settle_speed, max_time)
     return st, steps
+
+
+def _settle(state, params, cfg, walls, steps, seg, settle_speed, max_time, bar=None):
+    """Run ``seg``-step stretches until 99 % of the particles move slower than ``settle_speed``
+    [m/s], or until the run (``steps`` so far) reaches ``max_time`` [s]. Returns (state,
+    steps, the 99th-percentile speed of the last stretch [m/s])."""
+    while True:
+        state = dem.simulate(state, params, cfg, walls, n_steps=seg, chunk=seg).state
+        steps += seg
+        if bar is not None:
+            bar.update(seg)
+        vmax = float(jnp.percentile(jnp.linalg.norm(state.particles.vel, axis=1), 99.0))
+        if vmax < settle_speed or steps * cfg.dt >= max_time:
+            return state, steps, vmax

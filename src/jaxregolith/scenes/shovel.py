@@ -10,7 +10,8 @@ they do not give is stated here as this project's reading):
   ``(0, -omega, 0)``.
 * The pivot stands ``L cos(alpha)`` above the bed surface: the tip enters at ``theta = -alpha``,
   reaches the depth ``d(theta) = L (cos theta - cos alpha)`` and leaves at ``theta = +alpha``
-  (total sweep ``2 alpha``; same kinematics as :mod:`jaxregolith.excavation`).
+  (total sweep ``2 alpha``; the kinematics are :mod:`jaxregolith.excavation.kinematics`, which
+  this module uses rather than restates).
 * **Cutting plate**: the scoop's bottom, a cylindrical plate of radius ``L`` (the tip's circle)
   that trails the tip by the arc length ``l`` (Table 1's tool length, 0.145 m, i.e. the angle
   ``Phi = l / L`` = 40.5 deg), width ``w`` = 0.04 m. Its leading edge is the tip. Because it lies
@@ -41,24 +42,27 @@ Units SI, angles in radians.
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith._validate import check_range, check_range_deg
+from jaxregolith.excavation import kinematics
+from jaxregolith.params import shovel_preset
 from jaxregolith.errors import InputError
 
 __all__ = [
     "Shovel",
+    "ToolDimensions",
+    "paper_dimensions",
     "paper_shovel",
     "entry_angle_from_digging_angle",
-    "sweep_duration",
-    "rotation_at",
     "tip_position",
-    "tip_depth",
     "to_local",
     "from_local",
     "closest_points",
@@ -123,6 +127,22 @@ class Shovel:
         return self
 
 
+class ToolDimensions(NamedTuple):
+    """The paper's shovel in floats [m]: width w, cutting-plate length l, digging radius L."""
+
+    width: float
+    length: float
+    radius: float
+
+
+@functools.cache
+def paper_dimensions() -> ToolDimensions:
+    """Table 1's shovel (w = 0.04, l = 0.145, L = 0.205 m), read once from
+    :func:`jaxregolith.params.shovel_preset`: the one source of the scenes' tool sizes."""
+    tool = shovel_preset()
+    return ToolDimensions(float(tool.width), float(tool.length), float(tool.radius))
+
+
 def paper_shovel(entry_angle: float, *, surface_z: float = 0.0, pivot_xy=(0.0, 0.0),
                  angular_speed: float = math.radians(10.0), push_height: float = 0.05,
                  dtype=None) -> Shovel:
@@ -130,16 +150,14 @@ def paper_shovel(entry_angle: float, *, surface_z: float = 0.0, pivot_xy=(0.0, 0
 
     The pivot is placed ``L cos(alpha)`` above the surface so the tip touches it at ``theta = -alpha``.
     """
-    from jaxregolith.params import shovel_preset
-
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
-    tool = shovel_preset()
-    L = float(tool.radius)
+    tool = paper_dimensions()
+    L = tool.radius
     check_range_deg("entry_angle", entry_angle, 0.0, 80.0, lo_open=True)
     pivot = np.array([pivot_xy[0], pivot_xy[1], surface_z + L * math.cos(entry_angle)])
     sh = Shovel(
-        width=jnp.asarray(float(tool.width), dtype),
-        length=jnp.asarray(float(tool.length), dtype),
+        width=jnp.asarray(tool.width, dtype),
+        length=jnp.asarray(tool.length, dtype),
         radius=jnp.asarray(L, dtype),
         push_height=jnp.asarray(push_height, dtype),
         pivot=jnp.asarray(pivot, dtype),
@@ -154,27 +172,15 @@ def entry_angle_from_digging_angle(digging_angle_rad):
     return 0.5 * digging_angle_rad
 
 
-def sweep_duration(shovel: Shovel):
-    """Time [s] from entry (theta = -alpha) to exit (theta = +alpha): 2 alpha / omega."""
-    return 2.0 * shovel.entry_angle / shovel.angular_speed
-
-
-def rotation_at(shovel: Shovel, t):
-    """Rotation angle theta(t) = -alpha + omega t [rad] (t = 0 at entry)."""
-    return -shovel.entry_angle + shovel.angular_speed * t
-
-
 def tip_position(shovel: Shovel, theta):
-    """Tip position [m], shape ``theta.shape + (3,)``."""
+    """Tip position [m] in world coordinates, shape ``theta.shape + (3,)``:
+    :func:`jaxregolith.excavation.kinematics.tip_position` (the surface frame below the pivot)
+    placed at the pivot."""
     theta = jnp.asarray(theta)
-    L = shovel.radius
-    off = jnp.stack([L * jnp.sin(theta), jnp.zeros_like(theta), -L * jnp.cos(theta)], axis=-1)
-    return shovel.pivot + off
-
-
-def tip_depth(shovel: Shovel, theta):
-    """Tip depth below the surface d(theta) = L (cos theta - cos alpha) [m] (negative above)."""
-    return shovel.radius * (jnp.cos(theta) - jnp.cos(shovel.entry_angle))
+    xz = kinematics.tip_position(theta, shovel.entry_angle, shovel.radius)
+    surface_z = shovel.pivot[2] - shovel.radius * jnp.cos(shovel.entry_angle)
+    return jnp.stack([shovel.pivot[0] + xz[..., 0], jnp.broadcast_to(shovel.pivot[1], theta.shape),
+                      surface_z + xz[..., 1]], axis=-1)
 
 
 def to_local(shovel: Shovel, theta, x):
@@ -340,9 +346,3 @@ def mesh(shovel: Shovel, theta, n_arc: int = 12):
     q = jnp.asarray(np.array(verts), dtype=jnp.asarray(shovel.radius).dtype)
     world = np.asarray(from_local(shovel, jnp.asarray(theta, q.dtype), q))
     return world, np.asarray(tris, dtype=np.int64)
-
-
-def with_entry_angle(shovel: Shovel, entry_angle, surface_z) -> Shovel:
-    """Same shovel, re-aimed: new entry angle with the pivot L cos(alpha) above ``surface_z``."""
-    piv = shovel.pivot.at[2].set(surface_z + shovel.radius * jnp.cos(entry_angle))
-    return replace(shovel, entry_angle=jnp.asarray(entry_angle, shovel.radius.dtype), pivot=piv)

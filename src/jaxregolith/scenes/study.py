@@ -20,9 +20,22 @@ from __future__ import annotations
 
 import csv
 import json
-import math
+import multiprocessing as mp
 import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxregolith._xla import cpu_devices
+from jaxregolith.io.torque_csv import read_torque_csv
+from jaxregolith.params import resolve_gravity
+from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
+from jaxregolith.scenes.plots import plot_study
+from jaxregolith.scenes.workflow import run_one
 from jaxregolith.errors import InputError
 
 __all__ = ["run_study", "cpu_sets", "RESULT_COLUMNS"]
@@ -37,22 +50,19 @@ def _gname(g) -> str:
 
 
 def _pin_worker(cpu_queue):
-    """Worker initialiser: take a CPU set from the queue and pin this process to it."""
+    """Worker initialiser (where a worker process starts): take a CPU set from the queue and
+    pin this process to it, one XLA host device per CPU of the set, float64 as in the parent."""
     cpus = cpu_queue.get()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, cpus)
-    # one XLA host device per CPU of this worker's set (one device on a single CPU)
-    from jaxregolith._xla import cpu_devices
-
     cpu_devices(len(cpus))
+    jax.config.update("jax_enable_x64", True)
 
 
 def _run_case(args):
-    """One case in a worker process (module level, so that ``spawn`` can import it)."""
+    """One case, here or in a worker process (module level, so that ``spawn`` can import it)."""
     runner, (entry, rho, g, scale, case, kw) = args
-    if runner is None:
-        from jaxregolith.cli.dem_excavate import run_one as runner
-    return runner(entry, rho, g, scale, case, **kw)
+    return (runner or run_one)(entry, rho, g, scale, case, **kw)
 
 
 def cpu_sets(jobs: int) -> list[set[int]]:
@@ -64,7 +74,8 @@ def cpu_sets(jobs: int) -> list[set[int]]:
 
 
 def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0, 1524.0, 1787.0),
-              gravities=("earth", "moon"), *, scale="cpu", method="paper", cull_margin_d=None,
+              gravities=("earth", "moon"), *, scale="cpu", method="paper",
+              cull_margin_d: float | None = DEFAULT_CULL_MARGIN_D,
               seed=0, progress=True, jobs=1, runner=None):
     """Run every case; write ``results.csv``, ``results.json`` and ``study.png`` in ``out``.
 
@@ -72,24 +83,17 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
     pinned to its own CPUs (``spawn``ed: a script calling this needs the usual
     ``if __name__ == "__main__":`` guard); the files written are those of ``jobs=1``, though not
     bit for bit (a DEM sweep is chaotic, and float rounding differs between processes).
-    ``runner``: a module-level function with :func:`jaxregolith.cli.dem_excavate.run_one`'s
-    signature that runs one case (default ``run_one``; tests pass a stand-in).
+    ``runner``: a module-level function with :func:`jaxregolith.scenes.workflow.run_one`'s
+    signature that runs one case (default ``run_one``).
     """
-    import numpy as np
-
-    from jaxregolith.io.torque_csv import read_torque_csv
-    from jaxregolith.params import resolve_gravity
-    from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D
-    from jaxregolith.scenes.plots import plot_study
-
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     for a in digging_angles_deg:
         if not 2.0 <= a <= 90.0:
             raise InputError(f"digging angle = {a} deg is outside [2, 90] deg (total sweep 2 alpha)")
     if not (isinstance(jobs, int) and jobs >= 1):
         raise InputError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
-    margin = DEFAULT_CULL_MARGIN_D if cull_margin_d is None else cull_margin_d
+    margin = cull_margin_d  # as make_scene: None simulates every particle
+    out.mkdir(parents=True, exist_ok=True)
     bed_alpha = max(digging_angles_deg) / 2.0
     cases = [(g, a, rho, out / f"{_gname(g)}_{a:g}deg_{rho:g}")
              for g in gravities for a in digging_angles_deg for rho in bulk_densities]
@@ -111,8 +115,6 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
         return (a / 2.0, rho, g, scale, case, kw)
 
     def bed_scene(g, a, rho):  # the scene run_one makes for this case (it names the bed)
-        from jaxregolith.scenes.excavation import make_scene
-
         return make_scene(a / 2.0, rho, g, scale, method=method, seed=seed,
                           cull_margin_d=margin, bed_entry_angle_deg=bed_alpha)
 
@@ -160,12 +162,7 @@ def _write(out, rows, scale, method):
 
 def _run_parallel(out, pending, sets, case_args, bed_scene, progress, runner):
     """Pour the beds the pending cases need (here), then run the cases in pinned workers."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     if runner is None:  # the real sweep: one pour per distinct bed before the workers read it
-        from jaxregolith.scenes.excavation import prepare_bed
-
         beds = {}
         for g, a, rho, _ in pending:
             scene = bed_scene(g, a, rho)
@@ -180,8 +177,6 @@ def _run_parallel(out, pending, sets, case_args, bed_scene, progress, runner):
     results = {}
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=len(pending), desc=f"study cases ({workers} workers)", unit="case")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_pin_worker,
                              initargs=(queue,)) as pool:

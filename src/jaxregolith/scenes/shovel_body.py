@@ -1,7 +1,7 @@
-"""Rigid tool bodies with prescribed motion for the DEM engine's wall extension point.
+"""The swing-arm scoop as a rigid body with prescribed motion, for the DEM engine's walls.
 
-This module is the excavation scene's contribution to :mod:`jaxregolith.dem` (it adds a module
-and edits none of the engine's). :class:`ShovelBody` implements the engine's ``Wall`` protocol
+The engine knows walls only through its ``Wall`` protocol; this scene-side module builds the
+paper's shovel on it. :class:`ShovelBody` implements the engine's ``Wall`` protocol
 (:mod:`jaxregolith.dem.boundaries`): for every particle it reports one contact slot per plate of
 the swing-arm scoop (cutting plate, pushing plate, two side plates, see
 :mod:`jaxregolith.scenes.shovel`) with the normal, the signed overlap, the contact point on the
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from jaxregolith.dem.boundaries import WallContact
+from jaxregolith.dem.boundaries import WallContact, minimum_image
 from jaxregolith.scenes import shovel as _sh
 
 __all__ = ["ShovelBody"]
@@ -82,11 +82,7 @@ class ShovelBody:
 
     def unwrap(self, pos):
         """Minimum image of ``pos`` about the pivot along the periodic directions."""
-        d = pos - self.shovel.pivot
-        per = self.period
-        safe = jnp.where(per > 0, per, 1.0)
-        d = jnp.where(per > 0, d - per * jnp.round(d / safe), d)
-        return self.shovel.pivot + d
+        return self.shovel.pivot + minimum_image(pos - self.shovel.pivot, self.period)
 
     def contacts(self, pos, radius, t) -> WallContact:
         sh = self.shovel
