@@ -7,24 +7,36 @@ them), before JAX's first computation.
 
 Exit status: 0 on success; 2 for input the user got wrong (an
 :class:`~jaxregolith.errors.InputError`, of which :class:`CLIError` is one), printed as one line
-``jaxregolith <sub-command>: error: <message>``; 130 when interrupted. Any other exception is a
-bug and keeps its traceback (status 1).
+``jaxregolith <sub-command>: error: <message>``; 130 when interrupted (Ctrl-C, SIGINT) and 143 on
+SIGTERM -- both raised as exceptions in the main thread, so that a long run saves its
+checkpoint on the way out (``dem excavate`` resumes from it when run again). Any other
+exception is a bug and keeps its traceback (status 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 from jaxregolith import __version__
 from jaxregolith.cli import calibrate, dem, predict, sweep
 from jaxregolith.cli._common import CLIError
 from jaxregolith.errors import InputError
 
-__all__ = ["CLIError", "build_parser", "main"]
+__all__ = ["CLIError", "Terminated", "build_parser", "main"]
 
 # Sub-command modules, in the order --help lists them.
 _COMMANDS = (predict, sweep, calibrate, dem)
+
+
+class Terminated(Exception):
+    """SIGTERM, raised in the main thread while a command runs (see the module docstring)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     name = _command_name(args)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         import jax
 
@@ -75,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"{name}: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover
