@@ -1,7 +1,8 @@
 """Locate the data files shipped with jaxregolith.
 
-In a wheel, ``data/`` is installed as ``jaxregolith/_data``; in an editable install or a source
-checkout it is the repository's top-level ``data/`` folder.
+In a wheel, ``data/tables`` and ``data/ground_tests`` are installed under ``jaxregolith/_data``
+(what the package reads at run time); in an editable install or a source checkout the folder is
+the repository's top-level ``data/``, which also holds the virtual tests and the READMEs.
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ _PKG = Path(__file__).resolve().parent
 
 
 def data_dir() -> Path:
-    """Return the folder holding the shipped data (tables, ground tests, virtual tests)."""
+    """Return the folder holding the shipped data (``tables/``, ``ground_tests/``; in a checkout
+    also ``virtual_tests/``)."""
     for candidate in (_PKG / "_data", _PKG.parents[1] / "data"):
-        if (candidate / "README.md").is_file():
+        if (candidate / "tables" / "table1_model_parameters.csv").is_file():
             return candidate
     raise FileNotFoundError(
         "jaxregolith's data folder was not found (looked in "

@@ -85,19 +85,20 @@ def _validate(args) -> int:
         check_output_file(args.json, "--json")
     runners = _runners()
     cases = []
-    print(f"{'case':<28} {'measured':>14} {'reference':>14} {'rel.error':>10} {'tol':>8}  result")
+    print(f"{'case':<28} {'measured':>14} {'reference':>14} {'unit':<6} {'error':>10} {'tol':>8}  result")
     t0 = time.perf_counter()
     for name in names:
         c = runners[name]()
         cases.append(c)
         print(
-            f"{c.name:<28} {c.measured:>14.6g} {c.reference:>14.6g} {c.rel_error:>10.3g} "
+            f"{c.name:<28} {c.measured:>14.6g} {c.reference:>14.6g} {c.unit:<6} {c.rel_error:>10.3g} "
             f"{c.tolerance:>8.3g}  {'pass' if c.passed else 'FAIL'}",
             flush=True,
         )
     n_pass = sum(c.passed for c in cases)
-    print(f"{n_pass}/{len(cases)} passed in {time.perf_counter() - t0:.1f} s "
-          "(energy_drift, incline_stick_speed: absolute error against 0)")
+    print(f"{n_pass}/{len(cases)} passed in {time.perf_counter() - t0:.1f} s (error: relative to "
+          "the reference; energy_drift, incline_stick_speed: absolute against 0; unit 1: "
+          "dimensionless)")
     if args.json:
         with open(args.json, "w") as fh:  # checked before the cases ran
             json.dump({"cases": [c.as_json() for c in cases]}, fh, indent=2)

@@ -74,16 +74,17 @@ class Case:
     tolerance: float
     passed: bool
     details: dict = field(default_factory=dict)
+    unit: str = "1"  # of measured and reference ("1": dimensionless)
 
     def as_json(self) -> dict:
         d = asdict(self)
         return d
 
 
-def _case(name, measured, reference, tol, absolute=False, **details):
+def _case(name, measured, reference, tol, absolute=False, unit="1", **details):
     measured, reference = float(measured), float(reference)
     err = abs(measured - reference) if absolute else abs(measured - reference) / abs(reference)
-    return Case(name, measured, reference, err, tol, bool(err <= tol), details)
+    return Case(name, measured, reference, err, tol, bool(err <= tol), details, unit)
 
 
 def uniform_params(restitution=0.5, static_friction=0.0, rolling_friction=0.0, surface_energy=0.0,
@@ -145,7 +146,7 @@ def hertz_contact_time_case() -> Case:
     """Impact duration at e = 1 (no damping) vs the exact Hertz contact time."""
     _, t_c, info = _impact(1.0)
     ref = float(hertz_contact_time(info["r_star"], info["m_star"], info["e_star"], _IMPACT_SPEED))
-    return _case("hertz_contact_time", t_c, ref, 0.02, dt_s=info["dt"],
+    return _case("hertz_contact_time", t_c, ref, 0.02, unit="s", dt_s=info["dt"],
                  resolution=info["dt"] / ref)
 
 
@@ -188,7 +189,7 @@ def jkr_pull_off(n_points: int = 4001) -> Case:
     attached = forces != 0.0
     last = np.nonzero(attached)[0][-1]
     return _case(
-        "jkr_pull_off", -forces.min(), ref, 0.02,
+        "jkr_pull_off", -forces.min(), ref, 0.02, unit="N",
         pull_off_value="3 pi Gamma R* (minimum of EDEM's F(a)); EDEM's F(a_c) = 1.5 pi Gamma R*",
         break_overlap_m=float(overlaps[last]), delta_c_m=delta_c,
         force_at_break_over_pi_gamma_r=float(forces[last] / (math.pi * gamma * r_star)),
@@ -296,7 +297,8 @@ def incline(ratio: float, n_steps: int = 4000) -> Case:
                      theta_deg=math.degrees(theta), v_end=v_end)
     acc = (v_end - v_mid) / ((n_steps - half) * dt)
     ref = g * (math.sin(theta) - mu * math.cos(theta))
-    return _case("incline_slide_acceleration", acc, ref, 0.01, theta_deg=math.degrees(theta))
+    return _case("incline_slide_acceleration", acc, ref, 0.01, unit="m/s^2",
+                 theta_deg=math.degrees(theta))
 
 
 def run_all() -> list[Case]:
