@@ -20,7 +20,10 @@ import signal
 import sys
 import threading
 
+import jax
+
 from jaxregolith import __version__
+from jaxregolith._xla import cpu_devices
 from jaxregolith.cli import calibrate, dem, predict, sweep
 from jaxregolith.cli._common import CLIError
 from jaxregolith.errors import InputError
@@ -77,10 +80,6 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        import jax
-
-        from jaxregolith._xla import cpu_devices
-
         jax.config.update("jax_enable_x64", True)
         cpu_devices()
         return int(args.func(args) or 0)

@@ -12,6 +12,7 @@ import time
 
 from jaxregolith.cli import dem_excavate
 from jaxregolith.cli._common import check_output_file
+from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
 
 __all__ = ["register"]
@@ -61,8 +62,6 @@ def register(subparsers) -> None:
 
 
 def _runners():
-    from jaxregolith.dem import validate as v
-
     return {
         "restitution_e0.3": lambda: v.restitution(0.3),
         "restitution_e0.5": lambda: v.restitution(0.5),

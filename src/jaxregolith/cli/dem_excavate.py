@@ -24,8 +24,9 @@ def register(dem_subparsers) -> None:
         "excavate",
         help="DEM virtual test: the shovel digs a JKR bed; torque curve, snapshots, summary",
         description=(
-            "Run the paper's swing-arm shovel (w = 0.04 m, l = 0.145 m, L = 0.205 m, 10 deg/s) "
-            "through a settled bed in the DEM and write the torque curve (calibration CSV "
+            "Run the paper's swing-arm shovel (w = 0.04 m, l = 0.145 m, L = 0.205 m; 10 deg/s at "
+            "the cpu and paper scales) through a settled bed in the DEM and write the torque "
+            "curve (calibration CSV "
             "schema), a plot, VTK snapshots and summary.json. The entry angle alpha is the "
             "angle at which the tip enters; the paper's DEM 'digging angles' 30/50/70 deg are "
             "the total sweep 2 alpha, i.e. --entry-angle 15/25/35. Re-running the same command "

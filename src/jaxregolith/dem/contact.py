@@ -15,7 +15,7 @@ Sign conventions (one contact between body ``i`` and body ``j``, ``j`` may be a 
 * ``w_rel = omega_i - omega_j`` [rad/s];
 * returned forces and rolling torques act on ``i``; ``j`` receives the opposite.
 
-Laws (see ``/work/shared/notes/dem-contact-laws.md`` for the sources):
+Laws (their sources and the choices between codes: docs/dem-contact-laws.md):
 
 * Hertz normal force with restitution damping (LIGGGHTS ``normal_model_hertz.h``)::
 

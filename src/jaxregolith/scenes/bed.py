@@ -27,6 +27,7 @@ avoids the floor and the rough surface layer is reported too.
 
 from __future__ import annotations
 
+import ast
 import math
 from dataclasses import dataclass
 
@@ -228,8 +229,6 @@ class Bed:
 
     @staticmethod
     def load(path) -> "Bed":
-        import ast
-
         with np.load(path) as z:
             meta = dict(ast.literal_eval(str(z["meta"])))
             return Bed(pos=z["pos"], radius=z["radius"], **meta)

@@ -10,6 +10,8 @@ __all__ = ["plot_sweep", "plot_study"]
 
 
 def _plt():
+    # matplotlib is imported on first use (it is heavy, and most runs write one figure at the
+    # end); the Agg backend draws to files without a display
     import matplotlib
 
     matplotlib.use("Agg")
