@@ -111,8 +111,10 @@ def cpu_devices(n: int | None = None) -> int:
         try:
             n = int(env)
         except ValueError:
+            n = 0
+        if n < 1:
             raise InputError(f"JAXREGOLITH_CPU_DEVICES = {env!r} must be an integer >= 1 "
-                             "(the number of XLA CPU devices; 1 keeps one)") from None
+                             "(the number of XLA CPU devices; 1 keeps one)")
     elif n is None:
         n = usable_cores()
     if not (isinstance(n, int) and n >= 1):

@@ -42,8 +42,16 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (``jaxregolith dem excavate: error: ...``, exit 2),
+    like every other input error, pointing at ``--help`` for the usage."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="jaxregolith",
         description=(
             "Differentiable lunar-regolith excavation: predict the torque of a swing-arm "
