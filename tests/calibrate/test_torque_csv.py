@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxregolith.calibrate import load_curves
+from jaxregolith.errors import InputError
 from jaxregolith.io.torque_csv import TorqueCurveFormatError, read_torque_csv, write_torque_csv
 
 GOOD = """# jaxregolith torque curve, schema 1
@@ -78,7 +79,7 @@ def test_malformed_files_name_file_line_and_column(tmp_path, text, needle):
 
 
 def test_missing_file_and_no_files(tmp_path):
-    with pytest.raises(FileNotFoundError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         load_curves([tmp_path / "nope.csv"])
     with pytest.raises(ValueError, match="no torque-curve files"):
         load_curves([])

@@ -65,8 +65,11 @@ __all__ = [
 ]
 
 
-class TorqueCurveFormatError(ValueError):
-    """A malformed torque-curve file; the message names the file, line and column."""
+class TorqueCurveFormatError(InputError):
+    """A malformed torque-curve file; the message names the file, line and column.
+
+    An :class:`~jaxregolith.errors.InputError` (so a ``ValueError``): the command line prints it
+    as one line and exits with status 2."""
 
 
 @dataclass
