@@ -46,10 +46,15 @@ def check_range(
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
         u = f" {unit}" if unit else ""
-        raise InputError(
+        err = InputError(
             f"{name} = {conv(offending):g}{u} is outside the valid range "
             f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
         )
+        # What the message says, as data: lets a caller (the command line) name the option the
+        # user typed instead of the library's parameter name, without parsing the message.
+        err.parameter, err.value = name, conv(offending)
+        err.valid_range = f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
+        raise err
 
 
 def check_range_deg(name: str, value_rad, lo_deg: float, hi_deg: float, **kw) -> None:

@@ -14,18 +14,14 @@ traced: the formulas are polynomial in them and extrapolate (finite) outside the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from jaxregolith._validate import is_concrete
 from jaxregolith.excavation import kinematics
-from jaxregolith.excavation._safe import ANGLE_MARGIN
+from jaxregolith.excavation.domain import check_inputs
 from jaxregolith.excavation.torque import ModelConfig, Response, response
-from jaxregolith.errors import InputError
 
 __all__ = ["Summary", "torque_curve", "summarize", "check_inputs", "DEFAULT_POINTS"]
 
@@ -69,7 +65,11 @@ def torque_curve(config: ModelConfig, soil, tool, operation, n_points: int = DEF
 
     Pure and jit/vmap/grad-friendly. Returns a :class:`~jaxregolith.excavation.torque.Response`
     whose arrays have shape ``(n_points,)`` (torque [N m], depth [m], angles [rad], force [N]).
+
+    Concrete (non-traced) input outside the domain raises :func:`check_inputs`' ``InputError``
+    (e.g. an entry angle of 120 deg or -30 deg); traced input there gives NaN with zero gradient.
     """
+    check_inputs(config, soil, tool, operation)
     theta = kinematics.rotation_grid(operation.entry_angle, n_points)
     return response(config, soil, tool, operation, theta)
 
@@ -99,56 +99,3 @@ def summarize(curve: Response, soil, tool, operation) -> Summary:
         swept_volume=volume,
         swept_mass=soil.density * volume,
     )
-
-
-def check_inputs(config: ModelConfig, soil, tool, operation) -> None:
-    """Raise ``ValueError`` naming the parameter, its value and the valid range, for concrete
-    inputs outside the documented domain. Traced inputs are not checked (see ``response``).
-
-    Domain: each pytree's own ranges (``Soil.validate`` etc.), entry angle in (0, 90) deg, and a
-    wedge angle eta = beta + phi + rho + delta below 180 deg - 0.5 deg over the whole sweep, with
-    the largest rake of ``config.rake_law`` (entry: alpha; geometric: sqrt(alpha^2 + floor^2)).
-    Leaves may be arrays (a batch): every entry is checked.
-    """
-    soil.validate()
-    tool.validate()
-    operation.validate()
-    if not is_concrete((soil, operation)):
-        return
-    alpha = np.asarray(operation.entry_angle, np.float64)
-    phi = np.asarray(soil.friction_angle, np.float64)
-    delta = np.asarray(soil.external_friction_angle, np.float64)
-    if config.rake_law == "entry":
-        beta_max = alpha
-    else:
-        beta_max = np.sqrt(alpha**2 + math.radians(config.rake_floor_deg) ** 2)
-    limit = math.pi - ANGLE_MARGIN
-    if config.failure_angle == "paper":
-        rho = 0.25 * math.pi + 0.5 * phi
-        what = "rake + 1.5 * friction_angle + external_friction_angle + 45 deg"
-    elif config.failure_angle == "passive":
-        rho = 0.25 * math.pi - 0.5 * phi
-        what = "rake + 0.5 * friction_angle + external_friction_angle + 45 deg"
-    else:
-        rho = 4.0 * ANGLE_MARGIN  # the smallest angle the critical search needs room for
-        what = "rake + friction_angle + external_friction_angle (+ 2 deg bracket)"
-    eta = beta_max + phi + rho + delta
-    if np.any(eta >= limit):
-        worst = float(np.max(eta))
-        raise InputError(
-            f"wedge angle eta = {what} = {math.degrees(worst):.2f} deg is outside the valid range "
-            f"(0, {math.degrees(limit):.1f}) deg: reduce the entry angle, friction_angle or "
-            "external_friction_angle"
-        )
-    if np.any(beta_max >= 0.5 * math.pi):
-        # The rake must stay below 90 deg at every point. With the entry law beta = alpha (and
-        # Operation.validate already requires alpha < 90 deg); the geometric law's
-        # sqrt(alpha^2 + floor^2) reaches 90 deg before alpha does.
-        worst = float(np.max(alpha))
-        limit_deg = math.degrees(math.sqrt((0.5 * math.pi) ** 2 - math.radians(
-            config.rake_floor_deg if config.rake_law == "geometric" else 0.0) ** 2))
-        raise InputError(
-            f"entry_angle = {math.degrees(worst):g} deg is outside the valid range "
-            f"(0, {limit_deg:.4g}) deg for the {config.rake_law} rake law (the rake angle must "
-            "stay below 90 deg)"
-        )

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxregolith.excavation import kinematics, mckyes, paper, reece, swick_perumpral
+from jaxregolith.excavation.domain import check_inputs
 from jaxregolith.excavation.failure_angle import (
     FAILURE_ANGLE_RULES,
     critical_angle,
@@ -155,8 +156,9 @@ def response(config: ModelConfig, soil, tool, operation, theta) -> Response:
     Out-of-domain traced inputs (angles outside the wedge formulas' domain, see
     :func:`jaxregolith.excavation.swick_perumpral.reaction`) give NaN with zero gradient;
     :func:`jaxregolith.excavation.check_inputs` raises a clear ``ValueError`` for concrete
-    inputs instead.
+    inputs instead (this function calls it: concrete out-of-domain input raises).
     """
+    check_inputs(config, soil, tool, operation)
     alpha = operation.entry_angle
     g = operation.gravity
     depth = kinematics.depth(theta, alpha, tool.radius)
