@@ -13,6 +13,7 @@ Curves are read from the torque-curve CSV format of :mod:`jaxregolith.io.torque_
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import params
-from jaxregolith.excavation import kinematics
+from jaxregolith.excavation import check_geometry, kinematics
 from jaxregolith.io.torque_csv import TorqueCurveFile, read_torque_csv
 from jaxregolith.errors import InputError
 
@@ -54,10 +55,13 @@ class TorqueCurve:
       tool: the shovel (:class:`jaxregolith.params.Tool`, float leaves).
       external_friction_angle: soil-tool friction delta [rad] the curve states (or Table 1's).
       truth: soil parameters the curve was made with, if the file states them (library units:
-        ``cohesion`` Pa, ``friction_angle`` rad, ``density`` kg/m^3); empty for measured data.
+        ``cohesion`` Pa, ``friction_angle`` rad, ``density`` kg/m^3, ``adhesion`` Pa,
+        ``surcharge`` kg/m^2); empty for measured data. A fit holds a parameter it does not fit
+        at this value when the files agree (:mod:`jaxregolith.calibrate.fixed`).
       label: a short name (the file name, or what the caller gives).
       source: provenance (the file's ``source`` metadata: ``synthetic``, ``ground-test``,
         ``model:paper``, ...; empty if not stated).
+      path: the file it was read from (empty if none).
     """
 
     theta: np.ndarray
@@ -70,6 +74,7 @@ class TorqueCurve:
     truth: dict
     label: str = ""
     source: str = ""
+    path: str = ""
 
     def __post_init__(self):
         theta = np.asarray(self.theta, np.float64)
@@ -115,15 +120,14 @@ def curve_from_file(f: TorqueCurveFile, label: str | None = None) -> TorqueCurve
         math.degrees(float(params.soil_preset("medium").external_friction_angle)),
     )
     truth = {}
-    if "cohesion_Pa" in md:
-        truth["cohesion"] = md["cohesion_Pa"]
-    if "friction_angle_deg" in md:
-        truth["friction_angle"] = math.radians(md["friction_angle_deg"])
-    if "density_kg_m3" in md:
-        truth["density"] = md["density_kg_m3"]
+    for name, key in (("cohesion", "cohesion_Pa"), ("friction_angle", "friction_angle_deg"),
+                      ("density", "density_kg_m3"), ("adhesion", "adhesion_Pa"),
+                      ("surcharge", "surcharge_kg_m2")):
+        if key in md:
+            truth[name] = math.radians(md[key]) if name == "friction_angle" else md[key]
     where = f"{f.path}" if f.path is not None else "torque curve"
     try:
-        return TorqueCurve(
+        curve = TorqueCurve(
             theta=np.radians(f.rotation_deg),
             torque=f.torque_Nm,
             entry_angle=math.radians(md["entry_angle_deg"]),
@@ -134,20 +138,43 @@ def curve_from_file(f: TorqueCurveFile, label: str | None = None) -> TorqueCurve
             truth=truth,
             label=label if label is not None else (f.path.name if f.path is not None else ""),
             source=f.text.get("source", ""),
+            path=str(f.path) if f.path is not None else "",
         )
+        # The wedge models describe a plate cutting in front of it: not a curve whose sweep
+        # buries the whole plate (see jaxregolith.excavation.domain).
+        check_geometry(tool, curve.entry_angle, name="entry_angle_deg =")
     except ValueError as exc:
         raise InputError(f"{where}: {exc}") from None
+    return curve
 
 
 def load_curves(paths: Sequence[str | Path]) -> list[TorqueCurve]:
     """Read torque-curve CSV files (schema 1 of :mod:`jaxregolith.io.torque_csv`).
 
-    Raises :class:`~jaxregolith.io.torque_csv.TorqueCurveFormatError` (a ``ValueError``) naming the
-    file, line and column of anything malformed, and ``ValueError`` if no path is given.
+    Raises :class:`~jaxregolith.io.torque_csv.TorqueCurveFormatError` (an ``InputError``, so a
+    ``ValueError``) naming the file, line and column of anything malformed; ``InputError`` if no
+    path is given, or if one file is given twice (by two names, or as two copies with the same
+    content): it would count twice in the fit, doubling its weight.
     """
     if len(paths) == 0:
         raise InputError("no torque-curve files given")
-    return [curve_from_file(read_torque_csv(p)) for p in paths]
+    files = [read_torque_csv(p) for p in paths]
+    _refuse_duplicates([Path(p) for p in paths])
+    return [curve_from_file(f) for f in files]
+
+
+def _refuse_duplicates(paths: list[Path]) -> None:
+    seen: dict[tuple, Path] = {}
+    for p in paths:
+        st = p.stat()
+        for key in (("file", st.st_dev, st.st_ino), ("content", hashlib.sha256(p.read_bytes()).digest())):
+            if key in seen:
+                how = "the same file as" if key[0] == "file" else "a copy (same content) of"
+                raise InputError(
+                    f"torque-curve file {p} is {how} {seen[key]}: it would count twice and double "
+                    "its weight in the fit; give each curve once"
+                )
+            seen[key] = p
 
 
 def curve_labels(curves: Sequence[TorqueCurve]) -> list[str]:

@@ -21,8 +21,8 @@ Schema (version 1)::
 * Lines starting with ``#`` before the header are metadata (``key = value``, each key at most
   once); other ``#`` lines are comments. A ``key = value`` line *after* the header is an error
   (it would otherwise be silently ignored). Blank lines are ignored.
-* Required columns: ``rotation_deg`` (the shovel's rotation angle theta, deg, in [-alpha, alpha])
-  and ``torque_Nm``. Optional: ``depth_m`` and any other numeric column (kept in ``columns``).
+* Required columns: ``rotation_deg`` (the shovel's rotation angle theta, deg, in [-alpha, alpha],
+  checked to 1e-6 deg) and ``torque_Nm``. Optional: ``depth_m`` and any other numeric column (kept in ``columns``).
 * Every value must be a finite number; nothing is dropped silently. Errors name the file, the
   line and the column.
 """
@@ -137,19 +137,38 @@ def write_torque_csv(
         Path(path).write_text(content)
 
 
+def _utf16_bom(path: Path) -> bool:
+    """True when the file starts with a UTF-16 byte-order mark."""
+    with open(path, "rb") as fh:
+        return fh.read(2) in (b"\xff\xfe", b"\xfe\xff")
+
+
 def read_torque_csv(path: str | Path) -> TorqueCurveFile:
     """Read a schema-1 torque curve; raise :class:`TorqueCurveFormatError` naming file, line and
     column for anything malformed (missing column or metadata, non-numeric or non-finite value,
     ragged row, no data rows)."""
     path = Path(path)
-    if not path.is_file():
+    if path.is_dir():
+        raise InputError(
+            f"torque-curve file {path} is a directory, not a file; give the CSV files in it "
+            f"(e.g. {path / '*.csv'})"
+        )
+    if not path.exists():
         raise InputError(f"torque-curve file {path} does not exist")
+    if not path.is_file():
+        raise InputError(f"torque-curve file {path} is not a regular file")
     try:
-        raw = path.read_text(encoding="utf-8").splitlines()
+        content = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
+        hint = " (it starts like UTF-16: save it as UTF-8)" if _utf16_bom(path) else ""
         raise TorqueCurveFormatError(
-            f"{path}: not a text (UTF-8) file: byte {exc.start} cannot be decoded"
+            f"{path}: not a text (UTF-8) file: byte {exc.start} cannot be decoded{hint}"
         ) from None
+    except OSError as exc:
+        raise InputError(f"torque-curve file {path}: cannot be read ({exc.strerror or exc})") from None
+    if "\x00" in content:
+        raise TorqueCurveFormatError(f"{path}: not a text file (it contains NUL bytes)")
+    raw = content.splitlines()
     metadata: dict[str, float] = {}
     text: dict[str, str] = {}
     header: list[str] | None = None
@@ -191,6 +210,12 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
         if header is None:
             header = [c.strip() for c in cells]
             header_line = lineno
+            if len(header) == 1 and (";" in line or "\t" in line):
+                sep = "';'" if ";" in line else "a tab"
+                raise TorqueCurveFormatError(
+                    f"{path}:{lineno}: the header {stripped!r} is separated by {sep}; schema 1 "
+                    "separates columns by commas (and uses '.' as the decimal point)"
+                )
             for c, name in enumerate(header):
                 if not name:
                     raise TorqueCurveFormatError(
@@ -235,4 +260,24 @@ def read_torque_csv(path: str | Path) -> TorqueCurveFile:
                 )
             data[r, c] = value
     columns = {name: data[:, c].copy() for c, name in enumerate(header)}
+    _check_rotation(path, rows, columns["rotation_deg"], metadata["entry_angle_deg"])
     return TorqueCurveFile(columns=columns, metadata=metadata, text=text, path=path)
+
+
+# How far beyond +-alpha a rotation angle may lie and still count as on the sweep: far above the
+# round-off of writing and reading decimal degrees (~1e-13 deg), far below anything physical (at
+# the surface it moves the tip by L sin(alpha) * 1e-6 deg ~ 2 nm).
+ROTATION_TOLERANCE_DEG = 1e-6
+
+
+def _check_rotation(path, rows, rotation_deg, alpha_deg) -> None:
+    """The schema's promise that every rotation angle lies on the sweep [-alpha, alpha]."""
+    bad = np.flatnonzero(np.abs(rotation_deg) > abs(alpha_deg) + ROTATION_TOLERANCE_DEG)
+    if bad.size:
+        i = int(bad[0])
+        raise TorqueCurveFormatError(
+            f"{path}:{rows[i][0]}: rotation_deg = {rotation_deg[i]:g} is outside the sweep "
+            f"[-{abs(alpha_deg):g}, {abs(alpha_deg):g}] deg of entry_angle_deg = {alpha_deg:g} "
+            f"(schema 1: theta in [-alpha, alpha]; {bad.size} of {rotation_deg.size} rows are "
+            "outside): check entry_angle_deg and the rotation's zero (0 = the deepest point)"
+        )
