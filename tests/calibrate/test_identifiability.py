@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxregolith.calibrate import PARAMETERS, fit, predict, profile, synthetic_curves
-from jaxregolith.calibrate.fitting import _predict_arrays
+from jaxregolith.calibrate.prediction import predict_arrays as _predict_arrays
 
 from jaxregolith import params
 

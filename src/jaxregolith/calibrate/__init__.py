@@ -10,11 +10,17 @@ estimator. Typical use::
     curves = calibrate.load_curves(paths)            # torque-curve CSV files
     result = calibrate.fit(curves, "cohesion,friction_angle,density")
     print(result.report())                           # estimates +- SE, RMS, warnings
-    moon = calibrate.predict(result, gravity="moon")  # curve + 95% band
+    moon = calibrate.predict(result, gravity="moon")  # curve, confidence band, prediction interval
 
-Modules: :mod:`.curves` (data types, loading), :mod:`.problem` (parameters, bounds, residuals),
-:mod:`.solvers` (LM, optax, jaxopt via :mod:`._jaxopt_backend`), :mod:`.uncertainty`,
-:mod:`.fitting` (fit, fit_batch, profile, predict), :mod:`.online`, :mod:`.synthetic`, :mod:`.plots`.
+Non-fitted parameters come from ``fixed=``, then the files' metadata, then a named preset
+``soil=`` (:mod:`.fixed`); there is no silent default.
+
+Modules: :mod:`.curves` (data types, loading), :mod:`.fixed` (where fixed values come from),
+:mod:`.problem` (parameters, bounds, residuals), :mod:`.normal` (reparametrisation and normal
+equations, shared by batch and online), :mod:`.solvers` (LM, optax, jaxopt via
+:mod:`._jaxopt_backend`), :mod:`.uncertainty`, :mod:`.core` (the compiled fit: fit_arrays,
+fit_batch), :mod:`.fitting` (fit), :mod:`.result` and :mod:`.report` (FitResult, its report and
+warnings), :mod:`.profiles`, :mod:`.prediction`, :mod:`.online`, :mod:`.synthetic`, :mod:`.plots`.
 Float64 is expected for identification (``jax.config.update("jax_enable_x64", True)``).
 """
 
@@ -26,18 +32,12 @@ from jaxregolith.calibrate.curves import (
     load_curves,
     stack_curves,
 )
-from jaxregolith.calibrate.fitting import (
-    FitArrays,
-    FitResult,
-    Prediction,
-    Profile,
-    fit,
-    fit_arrays,
-    fit_batch,
-    loss,
-    predict,
-    profile,
-)
+from jaxregolith.calibrate.core import FitArrays, fit_arrays, fit_batch, loss
+from jaxregolith.calibrate.fitting import fit
+from jaxregolith.calibrate.fixed import FixedValue, resolve_fixed
+from jaxregolith.calibrate.prediction import Prediction, predict
+from jaxregolith.calibrate.profiles import Profile, profile
+from jaxregolith.calibrate.result import FitResult
 from jaxregolith.calibrate.online import (
     OnlineState,
     RecursiveState,
@@ -72,6 +72,7 @@ __all__ = [
     "FitArrays",
     "FitResult",
     "FitSpec",
+    "FixedValue",
     "OnlineState",
     "PARAMETERS",
     "Prediction",
@@ -106,6 +107,7 @@ __all__ = [
     "parse_free",
     "predict",
     "profile",
+    "resolve_fixed",
     "stack_curves",
     "synthetic_curve",
     "synthetic_curves",

@@ -41,9 +41,19 @@ import jax.numpy as jnp
 
 from jaxregolith import params
 from jaxregolith.calibrate.curves import CurveSet
-from jaxregolith.calibrate.problem import FitSpec, Problem, soil_of, to_physical, to_unconstrained
-from jaxregolith.excavation import response
+from jaxregolith.calibrate.normal import (
+    dp_du,
+    separable_normal,
+    separable_residual_sums,
+    to_physical,
+    to_u,
+    to_unconstrained,
+)
+from jaxregolith.calibrate.problem import FitSpec, Problem, curve_coefficients, soil_of
+from jaxregolith.calibrate.solvers import small_solve
+from jaxregolith.calibrate.uncertainty import gauss_newton
 from jaxregolith.errors import InputError
+from jaxregolith.excavation import is_separable, kinematics, response
 
 __all__ = [
     "OnlineState",
@@ -196,10 +206,8 @@ def online_estimates(problem: Problem, state: OnlineState):
     """Current estimates ``p`` ``(..., k)`` (library units) and standard errors (delta method
     through dp/du); works on a single state or a history from :func:`online_run`."""
     p = to_physical(state.u, problem.lo, problem.hi)
-    s = jax.nn.sigmoid(state.u)
-    dpdu = (problem.hi - problem.lo) * s * (1.0 - s)
     var_u = jnp.diagonal(state.cov, axis1=-2, axis2=-1)
-    return p, dpdu * jnp.sqrt(var_u)
+    return p, dp_du(state.u, problem.lo, problem.hi) * jnp.sqrt(var_u)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -224,9 +232,7 @@ class RecursiveState:
 
 
 def _require_separable(spec):
-    from jaxregolith.calibrate.problem import separable_depth_law
-
-    if not separable_depth_law(spec.config):
+    if not is_separable(spec.config):
         raise InputError(
             "recursive (sufficient-statistics) estimation needs a model whose torque is "
             "T1 d^2 + T2 d along the sweep: model 'paper' with rake_law 'entry' and failure_angle "
@@ -256,38 +262,36 @@ def recursive_init(spec: FitSpec, problem: Problem, design: CurveSet, prior_mean
     )
 
 
-def _rgn_terms(spec, problem, design, state, u, noise_std, prior_std_u):
-    """Cost 0.5 rss/sigma^2 + 0.5 |u - u_prior|^2/prior^2 from the sums, and its GN matrix and
-    gradient in u (the same algebra as problem.residuals_and_normal, on accumulated sums)."""
-    from jaxregolith.calibrate.problem import _unit_depth_coefficients
+def _sums_normal(spec, problem, design, state, p):
+    """(rss, A_p, g_p) of all samples so far, from the sums: the batch fit's separable normal
+    equations (:func:`jaxregolith.calibrate.normal.separable_normal`) on accumulated sums."""
 
     def coef(q):
-        t = _unit_depth_coefficients(spec.config, soil_of(spec, problem, q), design)
+        t = curve_coefficients(spec.config, soil_of(spec, problem, q), design)
         return t, t
 
-    p = to_physical(u, problem.lo, problem.hi)
     (a, b), (t1, t2) = jax.jacfwd(coef, has_aux=True)(p)
     s2, s3, s4 = state.moments[:, 0], state.moments[:, 1], state.moments[:, 2]
-    q2, q1 = state.cross[:, 0], state.cross[:, 1]
-    rss = jnp.sum(t1 * t1 * s4 + 2 * t1 * t2 * s3 + t2 * t2 * s2 - 2 * (t1 * q2 + t2 * q1) + state.tt)
+    rss, r2, r1 = separable_residual_sums(
+        t1, t2, s2, s3, s4, state.cross[:, 0], state.cross[:, 1], state.tt
+    )
+    amat, g = separable_normal(a, b, s2, s3, s4, r2, r1)
+    return rss, amat, g
+
+
+def _rgn_terms(spec, problem, design, state, u, noise_std, prior_std_u):
+    """Cost 0.5 rss/sigma^2 + 0.5 |u - u_prior|^2/prior^2 from the sums, and its GN matrix and
+    gradient in u."""
+    rss, amat, g = _sums_normal(spec, problem, design, state, to_physical(u, problem.lo, problem.hi))
     w = 1.0 / noise_std**2
-    ab = jnp.einsum("mi,mj,m->ij", a, b, s3)
-    amat = jnp.einsum("mi,mj,m->ij", a, a, s4) + ab + ab.T + jnp.einsum("mi,mj,m->ij", b, b, s2)
-    g = a.T @ (t1 * s4 + t2 * s3 - q2) + b.T @ (t1 * s3 + t2 * s2 - q1)
-    sg = jax.nn.sigmoid(u)
-    dd = (problem.hi - problem.lo) * sg * (1.0 - sg)
     wp = 1.0 / prior_std_u**2
     du = u - state.u_prior
+    a_u, g_u = to_u(amat, g, dp_du(u, problem.lo, problem.hi))
     cost = 0.5 * w * jnp.maximum(rss, 0.0) + 0.5 * wp * jnp.sum(du * du)
-    a_u = w * amat * jnp.outer(dd, dd) + wp * jnp.eye(spec.k, dtype=u.dtype)
-    g_u = w * g * dd + wp * du
-    return cost, a_u, g_u, rss
+    return cost, w * a_u + wp * jnp.eye(spec.k, dtype=u.dtype), w * g_u + wp * du, rss
 
 
 def _rgn_update(spec, n_steps, problem, design, state, index, theta, torque, noise_std, prior_std_u):
-    from jaxregolith.calibrate.solvers import small_solve
-    from jaxregolith.excavation import kinematics
-
     d = kinematics.depth(theta, design.entry_angle[index], design.tool.radius[index])
     d2 = d * d
     moments = state.moments.at[index].add(jnp.stack([d2, d2 * d, d2 * d2]))
@@ -351,14 +355,8 @@ def recursive_run(spec, problem, curves: CurveSet, state, noise_std, prior_std_u
 def recursive_estimates(spec: FitSpec, problem: Problem, design: CurveSet, state: RecursiveState):
     """Estimates ``p`` (library units) and Gauss-Newton standard errors sigma^2 (J^T J)^-1 with
     sigma^2 = rss/(n - k) from the sums (the batch fit's formula; the prior is left out)."""
-    from jaxregolith.calibrate.uncertainty import gauss_newton
-
     p = to_physical(state.u, problem.lo, problem.hi)
-    _, _, _, rss = _rgn_terms(spec, problem, design, state, state.u, 1.0, 1.0)
-    sg = jax.nn.sigmoid(state.u)
-    dd = (problem.hi - problem.lo) * sg * (1.0 - sg)
-    cost, a_u, _, _ = _rgn_terms(spec, problem, design, state, state.u, 1.0, 1e12)
-    a_p = (a_u - 1e-24 * jnp.eye(spec.k, dtype=a_u.dtype)) / jnp.outer(dd, dd)
+    rss, a_p, _ = _sums_normal(spec, problem, design, state, p)
     n = state.n.astype(p.dtype)
     sigma2 = jnp.maximum(rss, 0.0) / jnp.maximum(n - spec.k, 1.0)
     unc = gauss_newton(a_p, jnp.zeros(1, p.dtype), n, sigma2=sigma2)

@@ -7,7 +7,8 @@ deg at the edges], density [kg/m^3]); the others are held at given values. Each 
     z = (p - lo) / (hi - lo) in (0, 1),     u = logit(z),     p = lo + (hi - lo) sigmoid(u)
 
 so every solver works on ``u`` without constraints and never leaves the bounds (the bounds
-themselves are never reached, which is what keeps the wedge formulas defined). The residual is
+themselves are never reached, which is what keeps the wedge formulas defined; the maps and their
+chain factor live in :mod:`.normal`, shared with the on-orbit estimators). The residual is
 
     r_ij = mask_ij (T_model(theta_ij; p, curve i) - T_ij) / s,
 
@@ -27,11 +28,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith import params
-from jaxregolith.excavation import ModelConfig, paper, response
-from jaxregolith.excavation.failure_angle import rule_angle
-from jaxregolith.excavation._safe import ANGLE_MARGIN
 from jaxregolith.calibrate.curves import CurveSet, TorqueCurve
+from jaxregolith.calibrate.fixed import LIBRARY_NAMES, resolve_fixed
+from jaxregolith.calibrate.normal import (
+    depth_moments,
+    separable_normal,
+    to_physical,
+    to_unconstrained,
+)
 from jaxregolith.errors import InputError
+from jaxregolith.excavation import (
+    ModelConfig,
+    depth_coefficients,
+    is_separable,
+    max_friction_angle,
+    response,
+)
 
 __all__ = [
     "PARAMETERS",
@@ -46,6 +58,7 @@ __all__ = [
     "to_physical",
     "to_unconstrained",
     "soil_of",
+    "curve_coefficients",
     "model_torque",
     "separable_depth_law",
     "residuals",
@@ -129,16 +142,9 @@ class Problem:
 
 def _max_friction(curves: Sequence[TorqueCurve], config: ModelConfig, delta: float) -> float:
     """Largest friction angle [rad] for which the wedge angle eta stays 1 deg inside its domain on
-    every curve (eta = beta + phi + rho(phi) + delta < 180 deg - margin)."""
+    every curve (:func:`jaxregolith.excavation.max_friction_angle` with 1 deg of clearance)."""
     beta = max(c.entry_angle for c in curves)
-    if config.rake_law == "geometric":
-        beta = math.hypot(beta, math.radians(config.rake_floor_deg))
-    room = math.pi - ANGLE_MARGIN - math.radians(1.0) - beta - delta
-    if config.failure_angle == "paper":  # rho = 45 + phi/2
-        return (room - math.pi / 4) / 1.5
-    if config.failure_angle == "passive":  # rho = 45 - phi/2
-        return (room - math.pi / 4) / 0.5
-    return room - 4.0 * ANGLE_MARGIN
+    return float(max_friction_angle(config, beta, delta, clearance=math.radians(1.0)))
 
 
 def make_problem(
@@ -148,6 +154,8 @@ def make_problem(
     fixed: Mapping[str, float] | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     dtype=None,
+    soil: str | None = None,
+    names: Mapping[str, str] = LIBRARY_NAMES,
 ) -> tuple[FitSpec, Problem]:
     """Check a fit's configuration and build its static :class:`FitSpec` and traced :class:`Problem`.
 
@@ -156,10 +164,14 @@ def make_problem(
       free: names of the fitted parameters (see :func:`parse_free`).
       config: the excavation model.
       fixed: values of the parameters that are not fitted, in display units (Pa, deg, kg/m^3);
-        default: JLU-6 ``medium`` (Tables 2-3). Also accepts ``adhesion`` [Pa], ``surcharge``
-        [kg/m^2].
+        also ``adhesion`` [Pa], ``surcharge`` [kg/m^2]. What it does not give comes from the
+        curves' metadata, then the preset ``soil`` (:func:`~jaxregolith.calibrate.fixed.resolve_fixed`);
+        a parameter nothing gives a value is an error.
       bounds: ``name -> (lo, hi)`` in display units for free parameters; default
         :data:`DEFAULT_BOUNDS` (the friction bound tightened to keep the wedge defined).
+      soil: a JLU-6 preset (``loose``, ``medium``, ``dense``) for the non-fitted values that
+        neither ``fixed`` nor the files give.
+      names: how error messages call ``fixed``, ``soil`` and ``free`` (the CLI's options).
 
     Raises ``ValueError`` naming the parameter, value and valid range for bad bounds or values.
     """
@@ -175,22 +187,15 @@ def make_problem(
     delta = curves[0].external_friction_angle
     phi_max = _max_friction(curves, config, delta)
 
-    base = params.soil_preset("medium")
     values = {
-        "cohesion": float(base.cohesion),
-        "friction_angle": float(base.friction_angle),
-        "density": float(base.density),
-        "adhesion": 0.0,
-        "surcharge": 0.0,
+        name: (math.radians(fv.value) if name == "friction_angle" else fv.value)
+        for name, fv in resolve_fixed(curves, free_t, fixed, soil, names=names).items()
     }
-    allowed_fixed = set(PARAMETERS) | {"adhesion", "surcharge"}
-    for name, value in (fixed or {}).items():
-        if name not in allowed_fixed:
-            raise InputError(
-                f"unknown fixed parameter {name!r}; choose from {', '.join(sorted(allowed_fixed))}"
-            )
-        values[name] = to_internal(name, value)
-    soil = params.Soil(
+    # The fitted fields of base_soil are placeholders, overwritten by the fitted values
+    # (soil_of); any in-range value does.
+    placeholder = params.soil_preset("medium")
+    values.update({n: float(getattr(placeholder, n)) for n in PARAMETERS if n in free_t})
+    base = params.Soil(
         cohesion=values["cohesion"],
         friction_angle=values["friction_angle"],
         density=values["density"],
@@ -198,13 +203,16 @@ def make_problem(
         adhesion=values["adhesion"],
         surcharge=values["surcharge"],
     )
-    soil.validate()
+    base.validate()
     if "friction_angle" not in free_t and values["friction_angle"] > phi_max:
-        raise InputError(
+        err = InputError(
             f"friction_angle = {math.degrees(values['friction_angle']):g} deg is outside the valid "
             f"range [0, {math.degrees(phi_max):.2f}] deg for these curves (the wedge angle would "
             "reach 180 deg)"
         )
+        err.parameter, err.value = "friction_angle", math.degrees(values["friction_angle"])
+        err.valid_range = f"[0, {math.degrees(phi_max):.2f}] deg for these curves"
+        raise err
 
     bounds = dict(bounds or {})
     for name in bounds:
@@ -243,22 +251,11 @@ def make_problem(
         lo.append(to_internal(name, b_lo))
         hi.append(to_internal(name, b_hi))
     problem = Problem(
-        base_soil=soil.astype(dtype),
+        base_soil=base.astype(dtype),
         lo=jnp.asarray(lo, dtype),
         hi=jnp.asarray(hi, dtype),
     )
     return spec, problem
-
-
-def to_physical(u, lo, hi):
-    """Unconstrained ``u`` -> physical ``p = lo + (hi - lo) sigmoid(u)`` (library units)."""
-    return lo + (hi - lo) * jax.nn.sigmoid(u)
-
-
-def to_unconstrained(p, lo, hi):
-    """Physical ``p`` (strictly inside the bounds) -> ``u = logit((p - lo)/(hi - lo))``."""
-    z = (p - lo) / (hi - lo)
-    return jnp.log(z) - jnp.log1p(-z)
 
 
 def soil_of(spec: FitSpec, problem: Problem, p) -> params.Soil:
@@ -266,45 +263,31 @@ def soil_of(spec: FitSpec, problem: Problem, p) -> params.Soil:
     return replace(problem.base_soil, **{name: p[i] for i, name in enumerate(spec.free)})
 
 
-def _unit_depth_coefficients(config, soil, curves):
-    """Eqs 4-6 at unit depth per curve: (T1(d=1), T2(d=1)), each ``(m,)`` [N m / m^2, N m / m]."""
-
-    def coeffs(alpha, g, tool):
-        rho = rule_angle(config.failure_angle, soil.friction_angle)
-        pt = paper.torque(soil, tool.width, tool.radius, jnp.ones_like(alpha), alpha, g, rho)
-        return pt.t1, pt.t2
-
-    return jax.vmap(coeffs)(curves.entry_angle, curves.gravity, curves.tool)
+def curve_coefficients(config: ModelConfig, soil: params.Soil, curves: CurveSet):
+    """The depth coefficients (T1, T2 at unit depth) of every curve, each ``(m,)``
+    [N m / m^2, N m / m]: :func:`jaxregolith.excavation.depth_coefficients` with the curves'
+    entry angles, gravities and tools (separable configurations only)."""
+    op = params.Operation(curves.entry_angle, curves.angular_speed, curves.gravity)
+    c = depth_coefficients(config, soil, curves.tool, op)
+    return c.k2, c.k1
 
 
-def _depth(curves):
-    return curves.depth
-
-
-def separable_depth_law(config: ModelConfig) -> bool:
-    """True when the model's torque along a sweep is ``T(theta) = T1(d=1) d^2 + T2(d=1) d`` with
-    d = d(theta) and per-curve coefficients: the paper's model (Eqs 4-6: T1 oc d^2, T2 oc d) with
-    the entry rake law (beta = alpha) and a closed-form failure-angle rule (rho depends on phi
-    only). :func:`model_torque` then evaluates Eqs 4-6 once per curve instead of once per sample."""
-    return (
-        config.model == "paper"
-        and config.rake_law == "entry"
-        and config.failure_angle in ("paper", "passive")
-    )
+# The configurations whose torque is T1(d=1) d^2 + T2(d=1) d along a sweep (the fast path).
+separable_depth_law = is_separable
 
 
 def model_torque(config: ModelConfig, soil: params.Soil, curves: CurveSet):
     """Model torque [N m] at every sample of every curve, shape ``(m, n_max)`` (padding included).
 
-    For the configurations of :func:`separable_depth_law` the library's own
-    :func:`jaxregolith.excavation.paper.torque` is evaluated at unit depth once per curve and
+    For the separable configurations (:func:`jaxregolith.excavation.is_separable`) the library's
+    :func:`jaxregolith.excavation.depth_coefficients` (Eqs 4-6 at unit depth) is evaluated once per curve and
     scaled by d^2 (T1) and d (T2) per sample -- the same values as
     :func:`jaxregolith.excavation.response` (tested to 1e-12), two orders of magnitude fewer
     transcendental functions. Other configurations call ``response`` per sample.
     """
-    if separable_depth_law(config):
-        t1, t2 = _unit_depth_coefficients(config, soil, curves)
-        d = _depth(curves)
+    if is_separable(config):
+        t1, t2 = curve_coefficients(config, soil, curves)
+        d = curves.depth
         return (t1[:, None] * d + t2[:, None]) * d
 
     def one(theta, alpha, omega, g, tool):
@@ -327,35 +310,31 @@ def residuals_and_normal(spec: FitSpec, problem: Problem, curves: CurveSet, p):
     """Residuals ``r`` ``(N,)`` [N m] (as :func:`residuals`) with the Gauss-Newton normal matrix
     ``A = J^T J`` ``(k, k)`` and gradient ``g = J^T r`` ``(k,)``, J = dr/dp.
 
-    For :func:`separable_depth_law` configurations r_ij = T1_i d_ij^2 + T2_i d_ij - T_ij, so with
+    For separable configurations r_ij = T1_i d_ij^2 + T2_i d_ij - T_ij, so with
     the per-curve depth moments S_q = sum_j d_ij^q and the coefficients' k-column Jacobians
     a_i = dT1_i/dp, b_i = dT2_i/dp (forward mode on m scalars):
 
         A = sum_i S4 a a^T + S3 (a b^T + b a^T) + S2 b b^T,
         g = sum_i a (sum_j d^2 r) + b (sum_j d r),
 
-    exact, without forming the ``(N, k)`` Jacobian (which is what makes batched fits fast).
-    Otherwise J is ``jax.jacfwd`` of :func:`residuals`.
+    exact, without forming the ``(N, k)`` Jacobian (which is what makes batched fits fast;
+    the algebra is :func:`jaxregolith.calibrate.normal.separable_normal`, shared with the
+    on-orbit estimator). Otherwise J is ``jax.jacfwd`` of :func:`residuals`.
     """
-    if separable_depth_law(spec.config):
+    if is_separable(spec.config):
 
         def coef(q):
-            t = _unit_depth_coefficients(spec.config, soil_of(spec, problem, q), curves)
+            t = curve_coefficients(spec.config, soil_of(spec, problem, q), curves)
             return t, t
 
         (a, b), (t1, t2) = jax.jacfwd(coef, has_aux=True)(p)  # (m, k) and (m,)
-        d = _depth(curves)
+        d = curves.depth
         d2 = d * d
-        valid = curves.mask > 0
-        r = jnp.where(valid, t1[:, None] * d2 + t2[:, None] * d - curves.torque, 0.0)
-        s2 = jnp.sum(d2, axis=-1)
-        s3 = jnp.sum(d2 * d, axis=-1)
-        s4 = jnp.sum(d2 * d2, axis=-1)
-        q2 = jnp.sum(d2 * r, axis=-1)
-        q1 = jnp.sum(d * r, axis=-1)
-        ab = jnp.einsum("mi,mj,m->ij", a, b, s3)
-        amat = jnp.einsum("mi,mj,m->ij", a, a, s4) + ab + ab.T + jnp.einsum("mi,mj,m->ij", b, b, s2)
-        g = a.T @ q2 + b.T @ q1
+        r = jnp.where(curves.mask > 0, t1[:, None] * d2 + t2[:, None] * d - curves.torque, 0.0)
+        s2, s3, s4 = depth_moments(d)
+        amat, g = separable_normal(
+            a, b, s2, s3, s4, jnp.sum(d2 * r, axis=-1), jnp.sum(d * r, axis=-1)
+        )
         return r.reshape(-1), amat, g
 
     def f(q):
