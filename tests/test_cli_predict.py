@@ -94,18 +94,18 @@ def test_predict_other_models(tmp_path, capsys, model):
     "argv,needle",
     [
         (["--soil", "wet"], "unknown soil preset 'wet'; choose one of loose, medium, dense"),
-        (["--entry-angle", "95"], "entry_angle = 95 deg is outside the valid range (0, 90) deg"),
-        (["--entry-angle", "0"], "entry_angle = 0 deg is outside the valid range"),
-        (["--density", "-1300"], "density = -1300 kg/m^3 is outside the valid range"),
-        (["--friction-angle", "75"], "friction_angle = 75 deg is outside the valid range [0, 60]"),
-        (["--cohesion", "-1"], "cohesion = -1 Pa is outside the valid range"),
+        (["--entry-angle", "95"], "--entry-angle 95 is outside the valid range (0, 90) deg"),
+        (["--entry-angle", "0"], "--entry-angle 0 is outside the valid range"),
+        (["--density", "-1300"], "--density -1300 is outside the valid range (0, 20000] kg/m^3"),
+        (["--friction-angle", "75"], "--friction-angle 75 is outside the valid range [0, 60] deg"),
+        (["--cohesion", "-1"], "--cohesion -1 is outside the valid range"),
         (["--gravity", "mars"], "gravity 'mars' is neither a preset (earth, moon) nor a number"),
-        (["--gravity", "-3"], "gravity = -3 m/s^2 is outside the valid range [0, 100]"),
-        (["--points", "1"], "--points = 1 is outside the valid range [2, 1000000]"),
+        (["--gravity", "-3"], "--gravity -3 is outside the valid range [0, 100] m/s^2"),
+        (["--points", "1"], "--points 1 is outside the valid range [2, 1000000]"),
         (["--friction-angle", "55", "--external-friction-angle", "55"], "wedge angle eta"),
         (["--model", "coulomb"], "invalid choice: 'coulomb'"),
         (["--entry-angle", "thirty"], "invalid float value: 'thirty'"),
-        (["--csv", "/nonexistent-dir/x.csv"], "cannot write /nonexistent-dir/x.csv"),
+        (["--csv", "/nonexistent-dir/x.csv"], "--csv /nonexistent-dir/x.csv: the folder /nonexistent-dir does not exist"),
     ],
 )
 def test_predict_bad_input_is_one_line(argv, needle, capsys):
@@ -173,8 +173,8 @@ def test_sweep_per_point(tmp_path, capsys):
         (["--density", "heavy"], "'heavy' is not a number"),
         (["--soil", "loose,wet"], "unknown soil preset 'wet'"),
         (["--gravity", "earth,mars"], "'mars' is neither a preset"),
-        (["--friction-angle", "10:70:10"], "friction_angle = 70 deg is outside the valid range"),
-        (["--density=-5,1000"], "density = -5 kg/m^3"),
+        (["--friction-angle", "10:70:10"], "--friction-angle 70 is outside the valid range [0, 60] deg"),
+        (["--density=-5,1000"], "--density -5 is outside the valid range"),
         (["--entry-angle", "0:90:1e-6"], "at most"),
     ],
 )
@@ -184,3 +184,18 @@ def test_sweep_bad_input_is_one_line(tmp_path, argv, needle, capsys):
     assert needle in err
     assert "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_predict_outside_the_tested_range_warns_but_runs(tmp_path, capsys):
+    """Issue 17 item 5: 60 deg is inside the shovel's geometry (<= 72.98 deg) but outside the
+    paper's tests (20-40 deg, depth <= 50 mm): predicted, with a warning (89 deg is refused:
+    tests/test_bad_inputs.py)."""
+    js = tmp_path / "s.json"
+    rc, out, err = run(["predict", "--entry-angle", "60", "--friction-angle", "20",
+                        "--json", str(js)], capsys)
+    assert rc == 0, err
+    assert ("WARNING: entry angle 60 deg is outside the paper's tested entry angles 20-40 deg; "
+            "its deepest cut 102 mm is beyond the tested depths (0-50 mm)") in out
+    assert json.loads(js.read_text())["warnings"] == [out.split("WARNING: ")[1].splitlines()[0]]
+    rc, out, _ = run(["predict", "--entry-angle", "30"], capsys)
+    assert rc == 0 and "WARNING" not in out

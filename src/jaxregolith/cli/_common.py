@@ -8,7 +8,10 @@ import argparse
 import contextlib
 import math
 import os
+import re
+from dataclasses import replace
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -20,7 +23,9 @@ __all__ = [
     "CLIError",
     "add_model_options",
     "model_config",
-    "enable_float64",
+    "one_line_errors",
+    "option_names",
+    "check_distinct",
     "output_errors",
     "check_output_file",
     "check_output_dir",
@@ -129,12 +134,55 @@ def staged_outputs():
             os.replace(tmp, final)
 
 
-def enable_float64() -> None:
-    """The CLI computes in float64 (files get full precision); the library itself follows the
-    dtype of its inputs."""
-    import jax
+def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Make ``parser`` report a command-line error (unknown option, invalid choice, missing value)
+    as one line ``<prog>: error: <message>`` and exit with status 2, like every other user error,
+    instead of argparse's usage block. A value that starts with '-' (``--density -1,1000``) is
+    taken by argparse for an option; the message then says how to pass it."""
 
-    jax.config.update("jax_enable_x64", True)
+    def error(message: str):
+        m = re.match(r"argument (\S+?)(?:/\S+)?: expected one argument$", message)
+        if m:
+            message += (
+                f" (a value that starts with '-' must be attached with '=': {m.group(1)}=-1,1000)"
+            )
+        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+
+    parser.error = error
+    return parser
+
+
+@contextlib.contextmanager
+def option_names(options: Mapping[str, str]):
+    """Re-raise a library :class:`InputError` about one out-of-range parameter naming the option
+    the user typed. ``options`` maps the library's parameter name (``entry_angle``, ``density``,
+    ...) to a format string with ``{value}``, e.g. ``"--entry-angle {value:g}"`` or
+    ``"--fixed density={value:g}"``; errors about other parameters pass unchanged."""
+    try:
+        yield
+    except InputError as exc:
+        name = getattr(exc, "parameter", None)
+        if name not in options or not hasattr(exc, "valid_range"):
+            raise
+        typed = options[name].format(value=exc.value)
+        raise CLIError(f"{typed} is outside the valid range {exc.valid_range}") from None
+
+
+def check_distinct(paths: Mapping[str, str | None], inputs=()) -> None:
+    """Refuse two outputs at one path, or an output that would overwrite an input file.
+    ``paths`` maps each output option to its path (None when not given)."""
+    seen: dict[Path, str] = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        key = Path(path).absolute().resolve()
+        if key in seen:
+            raise CLIError(f"{seen[key]} and {option} name the same file {path}; give two names")
+        for src in inputs:
+            if Path(src).exists() and key == Path(src).absolute().resolve():
+                raise CLIError(f"{option} {path} is one of the input files; it would be "
+                               "overwritten: give another name")
+        seen[key] = option
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -189,7 +237,7 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
 
 def model_config(args) -> ModelConfig:
     if not 2 <= args.points <= 1_000_000:
-        raise InputError(f"--points = {args.points} is outside the valid range [2, 1000000]")
+        raise CLIError(f"--points {args.points} is outside the valid range [2, 1000000]")
     return ModelConfig(model=args.model, failure_angle=args.failure_angle, rake_law=args.rake_law)
 
 
@@ -218,15 +266,32 @@ def soil_from_values(
         fields["adhesion"] = adhesion_Pa
     if surcharge_kg_m2 is not None:
         fields["surcharge"] = surcharge_kg_m2
-    from dataclasses import replace
-
     return replace(soil, **fields).astype(None).validate()
+
+
+# Library parameter -> the option of ``predict``/``sweep`` that sets it (for option_names).
+SOIL_OPERATION_OPTIONS = {
+    "entry_angle": "--entry-angle {value:g}",
+    "cohesion": "--cohesion {value:g}",
+    "friction_angle": "--friction-angle {value:g}",
+    "density": "--density {value:g}",
+    "external_friction_angle": "--external-friction-angle {value:g}",
+    "adhesion": "--adhesion {value:g}",
+    "surcharge": "--surcharge {value:g}",
+    "gravity": "--gravity {value:g}",
+}
+# ... and what check_inputs' messages about combinations call them.
+SOIL_OPERATION_NAMES = {
+    "entry_angle": "--entry-angle",
+    "friction_angle": "--friction-angle",
+    "external_friction_angle": "--external-friction-angle",
+}
 
 
 def operation_from_values(entry_angle_deg, gravity_m_s2, angular_speed_deg_s) -> params.Operation:
     if not math.isfinite(angular_speed_deg_s) or angular_speed_deg_s < 0.0:
-        raise InputError(
-            f"angular speed = {angular_speed_deg_s:g} deg/s is outside the valid range [0, 5729] deg/s"
+        raise CLIError(
+            f"--angular-speed {angular_speed_deg_s:g} is outside the valid range [0, 5729] deg/s"
         )
     op = params.Operation(
         entry_angle=math.radians(entry_angle_deg),

@@ -1,29 +1,46 @@
 """``jaxregolith predict``: one torque curve of the swing-arm shovel, with its summary.
 
 Writes, on request, the curve as a schema-1 torque CSV (:mod:`jaxregolith.io.torque_csv`), a JSON
-summary and a PNG plot. Computes in float64.
+summary and a plot; output paths are checked before the work starts and written all-or-nothing.
+An entry angle that cuts deeper than the shovel's plate is refused, one outside the paper's tests
+is predicted with a warning (:mod:`jaxregolith.excavation.domain`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
+import jax
 import numpy as np
 
 from jaxregolith import params
 from jaxregolith.cli._common import (
+    SOIL_OPERATION_NAMES,
+    SOIL_OPERATION_OPTIONS,
     add_model_options,
+    check_distinct,
+    check_output_file,
     degrees,
-    output_errors,
-    enable_float64,
     metadata_for,
     model_config,
+    one_line_errors,
     operation_from_values,
+    option_names,
+    output_errors,
+    plot_formats,
     soil_from_values,
+    staged_outputs,
 )
 from jaxregolith.errors import InputError
+from jaxregolith.excavation import (
+    check_geometry,
+    check_inputs,
+    summarize,
+    extrapolation_notes,
+    torque_curve,
+)
+from jaxregolith.io.torque_csv import write_torque_csv
 
 __all__ = ["register", "run", "predict"]
 
@@ -107,8 +124,10 @@ def add_soil_options(parser: argparse.ArgumentParser, *, many: bool = False) -> 
         metavar="DEG",
         default=("30" if many else 30.0),
         **({} if many else {"type": float}),
-        help="entry angle alpha in degrees, in (0, 90); the sweep is theta in [-alpha, alpha] "
-        "(default: 30; the paper's tests used 25, 30, 35)" + vals,
+        help="entry angle alpha in degrees; the sweep is theta in [-alpha, alpha]. The shovel's "
+        "geometry allows up to 72.98 (deeper, the whole plate is buried); the paper tested "
+        "20-40, outside which the model is extrapolated (a warning). Default: 30; the paper's "
+        "tests used 25, 30, 35" + vals,
     )
     grp.add_argument(
         "--gravity",
@@ -128,22 +147,21 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    one_line_errors(parser)
     add_soil_options(parser)
     add_model_options(parser)
     out = parser.add_argument_group("output")
     out.add_argument("--csv", metavar="PATH", help="write the curve as a torque CSV (schema 1)")
     out.add_argument("--json", metavar="PATH", help="write the summary and inputs as JSON")
-    out.add_argument("--plot", metavar="PATH", help="write a PNG of the torque curve")
+    out.add_argument("--plot", metavar="PATH", help="write a figure of the torque curve (format "
+                     "from the suffix: .png, .pdf, .svg, ...)")
     parser.set_defaults(func=run)
 
 
 def predict(config, soil, tool, operation, n_points: int):
     """Curve and summary as NumPy float64: ``(columns, summary)``; see :func:`run`."""
-    import jax
-
-    from jaxregolith.excavation import check_inputs, summarize, torque_curve
-
-    check_inputs(config, soil, tool, operation)
+    with option_names(SOIL_OPERATION_OPTIONS):
+        check_inputs(config, soil, tool, operation, names=SOIL_OPERATION_NAMES)
 
     @jax.jit
     def evaluate(soil, tool, operation):
@@ -181,20 +199,28 @@ def predict(config, soil, tool, operation, n_points: int):
 
 
 def run(args) -> int:
-    enable_float64()
+    for option in ("csv", "json"):
+        if getattr(args, option):
+            check_output_file(getattr(args, option), f"--{option}")
+    if args.plot:
+        check_output_file(args.plot, "--plot", formats=plot_formats())
+    check_distinct({"--csv": args.csv, "--json": args.json, "--plot": args.plot})
     config = model_config(args)
-    soil = soil_from_values(
-        args.soil,
-        cohesion_Pa=args.cohesion,
-        friction_angle_deg=args.friction_angle,
-        density_kg_m3=args.density,
-        external_friction_angle_deg=args.external_friction_angle,
-        adhesion_Pa=args.adhesion,
-        surcharge_kg_m2=args.surcharge,
-    )
-    gravity = params.resolve_gravity(args.gravity)
-    op = operation_from_values(args.entry_angle, gravity, args.angular_speed)
+    with option_names(SOIL_OPERATION_OPTIONS):
+        soil = soil_from_values(
+            args.soil,
+            cohesion_Pa=args.cohesion,
+            friction_angle_deg=args.friction_angle,
+            density_kg_m3=args.density,
+            external_friction_angle_deg=args.external_friction_angle,
+            adhesion_Pa=args.adhesion,
+            surcharge_kg_m2=args.surcharge,
+        )
+        gravity = params.resolve_gravity(args.gravity)
+        op = operation_from_values(args.entry_angle, gravity, args.angular_speed)
     tool = params.shovel_preset()
+    check_geometry(tool, op.entry_angle, name="--entry-angle")
+    warnings = extrapolation_notes(tool, op.entry_angle)
     columns, summary = predict(config, soil, tool, op, args.points)
     meta = metadata_for(soil, tool, op)
     text = {
@@ -215,6 +241,8 @@ def run(args) -> int:
         f"entry angle {meta['entry_angle_deg']:g} deg, gravity {meta['gravity_m_s2']:g} m/s^2, "
         f"{args.points} points"
     )
+    for w in warnings:
+        print(f"WARNING: {w}")
     print(
         f"peak torque   {summary['peak_torque_Nm']:.6g} N m at theta = "
         f"{summary['peak_rotation_deg']:.3g} deg"
@@ -225,31 +253,32 @@ def run(args) -> int:
         f"swept volume  {1e6 * summary['swept_volume_m3']:.5g} cm^3, "
         f"swept mass {1e3 * summary['swept_mass_kg']:.5g} g"
     )
-    if args.csv:
-        from jaxregolith.io.torque_csv import write_torque_csv
+    with staged_outputs() as st:
+        if args.csv:
+            with output_errors(args.csv):
+                write_torque_csv(st.path(args.csv), columns, meta, text)
+        if args.json:
+            report = dict(summary)
+            report["inputs"] = dict(meta, **text, points=args.points)
+            report["warnings"] = warnings
+            with output_errors(args.json):
+                st.path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        if args.plot:
+            # Deferred: matplotlib is heavy, and only this output needs it.
+            from jaxregolith.plot import plot_torque_curve
 
-        with output_errors(args.csv):
-            write_torque_csv(args.csv, columns, meta, text)
-        print(f"wrote {args.csv}")
-    if args.json:
-        report = dict(summary)
-        report["inputs"] = dict(meta, **text, points=args.points)
-        with output_errors(args.json):
-            Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    if args.plot:
-        from jaxregolith.plot import plot_torque_curve
-
-        with output_errors(args.plot):
-            plot_torque_curve(
-                args.plot,
-                columns["rotation_deg"],
-                columns["torque_Nm"],
-                t1_Nm=columns["torque_t1_Nm"],
-                t2_Nm=columns["torque_t2_Nm"],
-                depth_m=columns["depth_m"],
-                title=f"{config.model} model, {args.soil} soil, entry angle "
-                f"{meta['entry_angle_deg']:g} deg, g = {meta['gravity_m_s2']:g} m/s^2",
-            )
-        print(f"wrote {args.plot}")
+            with output_errors(args.plot):
+                plot_torque_curve(
+                    st.path(args.plot),
+                    columns["rotation_deg"],
+                    columns["torque_Nm"],
+                    t1_Nm=columns["torque_t1_Nm"],
+                    t2_Nm=columns["torque_t2_Nm"],
+                    depth_m=columns["depth_m"],
+                    title=f"{config.model} model, {args.soil} soil, entry angle "
+                    f"{meta['entry_angle_deg']:g} deg, g = {meta['gravity_m_s2']:g} m/s^2",
+                )
+    for path in (args.csv, args.json, args.plot):
+        if path:
+            print(f"wrote {path}")
     return 0

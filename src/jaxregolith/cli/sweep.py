@@ -23,17 +23,23 @@ import math
 
 import numpy as np
 
-from jaxregolith import params
+from jaxregolith import params, sweep
 from jaxregolith.cli._common import (
+    SOIL_OPERATION_NAMES,
+    SOIL_OPERATION_OPTIONS,
     add_model_options,
+    check_output_file,
     degrees,
-    enable_float64,
     model_config,
+    one_line_errors,
+    option_names,
     output_errors,
     soil_from_values,
+    staged_outputs,
 )
 from jaxregolith.cli.predict import add_soil_options
 from jaxregolith.errors import InputError
+from jaxregolith.excavation import check_geometry, check_inputs, extrapolation_notes
 
 __all__ = ["register", "run", "parse_values", "MAX_SETS_TIMES_POINTS"]
 
@@ -134,6 +140,7 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    one_line_errors(parser)
     add_soil_options(parser, many=True)
     add_model_options(parser)
     out = parser.add_argument_group("output")
@@ -152,10 +159,13 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    enable_float64()
-    from jaxregolith import sweep
-    from jaxregolith.excavation import check_inputs
+    check_output_file(args.csv, "--csv")
+    # Every soil and operation value here comes from the option of the same name.
+    with option_names(SOIL_OPERATION_OPTIONS):
+        return _run(args)
 
+
+def _run(args) -> int:
     config = model_config(args)
     presets = [p.strip() for p in str(args.soil).split(",")]
     for p in presets:
@@ -192,48 +202,33 @@ def run(args) -> int:
         )
     speed = math.radians(args.angular_speed)
     if not math.isfinite(speed) or speed < 0.0:
-        raise InputError(f"--angular-speed = {args.angular_speed:g} deg/s must be >= 0")
+        raise InputError(f"--angular-speed {args.angular_speed:g} is outside the valid range "
+                         "[0, 5729] deg/s")
     op = params.Operation(entry_angle=math.radians(30.0), angular_speed=speed, gravity=9.8)
     tool = params.shovel_preset()
     cases = sweep.grid(soils, tool, op.astype(None), **axes)
-    _check_with_option_names(check_inputs, config, cases)
+    alphas = np.unique(np.asarray(cases.operation.entry_angle))
+    params.Operation(alphas, speed, 9.8).validate()  # (0, 90) deg first, then the geometry
+    check_geometry(tool, alphas, name="--entry-angle")
+    check_inputs(config, cases.soil, cases.tool, cases.operation, names=SOIL_OPERATION_NAMES)
+    warnings = extrapolation_notes(tool, alphas)
     result = sweep.evaluate(config, cases, args.points, shard=args.shard, check=False)
-    _write(args, config, presets, cases, result)
+    with staged_outputs() as st, output_errors(args.csv):
+        _write(st.path(args.csv), args, config, presets, cases, result)
     s = result.summary
     peak = np.asarray(s.peak_torque)
     print(
         f"{n_sets} parameter sets x {args.points} points, model {config.model} "
         f"(failure angle: {config.failure_angle}, rake law: {config.rake_law})"
     )
+    for w in warnings:
+        print(f"WARNING: {w}")
     print(f"peak torque {np.min(peak):.5g} ... {np.max(peak):.5g} N m")
     print(f"wrote {args.csv}")
     return 0
 
 
-_OPTION_NAMES = {
-    "entry_angle": "--entry-angle",
-    "cohesion": "--cohesion",
-    "friction_angle": "--friction-angle",
-    "density": "--density",
-    "external_friction_angle": "--external-friction-angle",
-    "gravity": "--gravity",
-    "adhesion": "--adhesion",
-    "surcharge": "--surcharge",
-}
-
-
-def _check_with_option_names(check_inputs, config, cases) -> None:
-    try:
-        check_inputs(config, cases.soil, cases.tool, cases.operation)
-    except ValueError as exc:
-        msg = str(exc)
-        name = msg.split(" ", 1)[0]
-        if name in _OPTION_NAMES:
-            msg = f"{_OPTION_NAMES[name]}: {msg}"
-        raise InputError(msg) from None
-
-
-def _write(args, config, presets, cases, result) -> None:
+def _write(path, args, config, presets, cases, result) -> None:
     n_sets = cases.size
     per_soil = n_sets // len(presets)
     soil_names = np.repeat(np.array(presets, dtype=object), per_soil)
@@ -259,7 +254,7 @@ def _write(args, config, presets, cases, result) -> None:
         "surcharge_kg_m2": float(cases.soil.surcharge[0]),
         "layout": "one row per sweep point" if args.per_point else "one row per parameter set",
     }
-    with output_errors(args.csv), open(args.csv, "w", newline="") as fh:
+    with open(path, "w", newline="") as fh:
         fh.write("# jaxregolith sweep\n")
         for key, value in meta.items():
             fh.write(f"# {key} = {value}\n")

@@ -1,0 +1,264 @@
+"""A table of bad inputs, run through the command line in-process (issue 17).
+
+Every row must give: exit status 2, exactly one line on stderr (``jaxregolith <command>: error:
+...``, naming what was wrong), no traceback, and no file left behind in the test's folder (no
+output that looks complete, no partial file).
+
+To add rows for another sub-command: write a list of ``(argv, needle)`` like ``PREDICT`` below
+(``argv`` items may use the placeholders of :func:`inputs`: ``{d}`` the test folder, ``{good}``
+a valid curve file, ...) and parametrize a test over it calling :func:`check_bad_input`.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from jaxregolith._data import data_dir
+from jaxregolith.cli import main
+
+GOOD = data_dir() / "ground_tests" / "jlu6_medium_alpha30_earth.csv"
+
+
+def snapshot(folder: Path) -> set[str]:
+    """Every file and folder under ``folder`` (hidden ones included), relative."""
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+def check_bad_input(argv: list[str], capsys, folder: Path, prefix: str | None = None) -> str:
+    """Run ``jaxregolith argv`` in-process and assert the four properties of a rejected input;
+    returns the one stderr line. ``prefix`` defaults to ``jaxregolith <argv[0]>: error:``."""
+    before = snapshot(folder)
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's own errors exit from inside parse_args
+        rc = exc.code
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert rc == 2, (rc, cap.err, cap.out[-500:])
+    assert "Traceback" not in cap.err
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith(prefix or f"jaxregolith {argv[0]}: error:"), lines[0]
+    left = snapshot(folder) - before
+    assert not left, f"left behind: {sorted(left)}"
+    return lines[0]
+
+
+def _curve_text(entry=30.0, rotation_max=None, extra=""):
+    """A valid schema-1 curve (the shipped 30 deg one), optionally edited."""
+    text = GOOD.read_text()
+    if entry != 30.0:
+        text = text.replace("# entry_angle_deg = 30.0", f"# entry_angle_deg = {entry}")
+    if rotation_max is not None:
+        text = text.replace("\n30.0,", f"\n{rotation_max},")
+    return text.replace("# gravity_m_s2", extra + "# gravity_m_s2") if extra else text
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    """Input files of every kind the table uses, in ``tmp_path`` (made before the snapshot)."""
+    d = tmp_path
+    (d / "good.csv").write_text(GOOD.read_text())
+    (d / "copy.csv").write_text(GOOD.read_text())
+    (d / "empty.csv").write_text("")
+    (d / "binary.csv").write_bytes(bytes(range(256)) * 4)
+    (d / "nul.csv").write_bytes(b"rotation_deg,torque_Nm\x00\n0,1\n")
+    (d / "utf16.csv").write_text(GOOD.read_text(), encoding="utf-16")
+    (d / "semicolon.csv").write_text(
+        GOOD.read_text().replace("rotation_deg,depth_m,torque_Nm", "rotation_deg;depth_m;torque_Nm")
+    )
+    (d / "rot45.csv").write_text(_curve_text(rotation_max=45.0))
+    (d / "alpha80.csv").write_text(_curve_text(entry=80.0))
+    dense = GOOD.read_text().replace("density_kg_m3 = 1350.0", "density_kg_m3 = 1430.0")
+    (d / "dense.csv").write_text(dense)
+    bare = "\n".join(ln for ln in GOOD.read_text().splitlines()
+                     if not ln.startswith(("# friction_angle_deg", "# cohesion_Pa", "# density")))
+    (d / "bare.csv").write_text(bare + "\n")
+    (d / "folder").mkdir()
+    return {"d": str(d), "good": str(d / "good.csv")}
+
+
+def _fill(argv, paths):
+    return [a.format(**paths) for a in argv]
+
+
+PREDICT = [
+    (["--soil", "wet"], "unknown soil preset 'wet'"),
+    (["--entry-angle", "95"], "--entry-angle 95 is outside the valid range (0, 90) deg"),
+    (["--entry-angle", "0"], "--entry-angle 0 is outside the valid range"),
+    (["--entry-angle", "-30"], "--entry-angle -30 is outside the valid range"),
+    (["--entry-angle", "89"], "--entry-angle 89 deg cuts 201 mm deep"),
+    (["--entry-angle", "75"], "deeper than the shovel's plate"),
+    (["--entry-angle", "nan"], "--entry-angle nan is outside"),
+    (["--entry-angle", "inf"], "--entry-angle inf is outside"),
+    (["--entry-angle", "thirty"], "invalid float value: 'thirty'"),
+    (["--density", "-1300"], "--density -1300 is outside the valid range (0, 20000] kg/m^3"),
+    (["--density", "nan"], "--density nan is outside"),
+    (["--density", "-1e3"], "attached with '=': --density=-1,1000"),
+    (["--density=-1e3"], "--density -1000 is outside"),
+    (["--friction-angle", "75"], "--friction-angle 75 is outside the valid range [0, 60] deg"),
+    (["--cohesion", "-1"], "--cohesion -1 is outside the valid range [0, 1e+06] Pa"),
+    (["--cohesion", "inf"], "--cohesion inf is outside"),
+    (["--adhesion", "-5"], "--adhesion -5 is outside"),
+    (["--surcharge", "-5"], "--surcharge -5 is outside"),
+    (["--gravity", "mars"], "gravity 'mars' is neither a preset"),
+    (["--gravity", "-3"], "--gravity -3 is outside the valid range [0, 100] m/s^2"),
+    (["--gravity", "inf"], "--gravity inf is outside"),
+    (["--angular-speed", "-5"], "--angular-speed -5 is outside"),
+    (["--points", "1"], "--points 1 is outside the valid range [2, 1000000]"),
+    (["--points", "many"], "invalid int value: 'many'"),
+    (["--friction-angle", "55", "--external-friction-angle", "55"],
+     "reduce --entry-angle, --friction-angle or --external-friction-angle"),
+    (["--model", "coulomb"], "invalid choice: 'coulomb'"),
+    (["--rake-law", "wavy"], "invalid choice: 'wavy'"),
+    (["--csv", "/nonexistent-dir/x.csv"], "--csv /nonexistent-dir/x.csv: the folder /nonexistent-dir does not exist"),
+    (["--csv", "{d}/folder"], "is a directory"),
+    (["--json", "{d}/folder"], "--json {d}/folder: is a directory"),
+    (["--json", "/proc/self/x.json"], "cannot write there"),
+    (["--plot", "{d}/fit.xyz"], "unknown file format '.xyz'"),
+    (["--plot", "{d}/fit.xyz", "--json", "{d}/out.json", "--csv", "{d}/out.csv"], "unknown file format"),
+    (["--csv", "{d}/a.csv", "--json", "{d}/a.csv"], "name the same file"),
+    (["--csv"], "expected one argument"),
+]
+
+SWEEP = [
+    (["--entry-angle", "20:40"], "range '20:40' must be start:stop:step"),
+    (["--entry-angle", "40:20:5"], "needs stop >= start"),
+    (["--entry-angle", "20:40:0"], "needs a step > 0"),
+    (["--entry-angle", "0:90:1e-6"], "at most"),
+    (["--entry-angle", "20:80:10"], "--entry-angle 80 deg cuts"),
+    (["--entry-angle", "95"], "--entry-angle 95 is outside the valid range (0, 90) deg"),
+    (["--entry-angle", "nan"], "is not a finite number"),
+    (["--cohesion", "1,,2"], "empty value"),
+    (["--cohesion", "inf"], "is not a finite number"),
+    (["--cohesion", "-1,5"], "attached with '=': --cohesion=-1,1000"),
+    (["--density", "heavy"], "'heavy' is not a number"),
+    (["--density", "-1,1000"], "attached with '=': --density=-1,1000"),
+    (["--density=-1,1000"], "--density -1 is outside the valid range (0, 20000] kg/m^3"),
+    (["--friction-angle", "10:70:10"], "--friction-angle 70 is outside the valid range [0, 60] deg"),
+    (["--friction-angle", "55", "--external-friction-angle", "55"], "reduce --entry-angle"),
+    (["--soil", "loose,wet"], "unknown soil preset 'wet'"),
+    (["--gravity", "earth,mars"], "'mars' is neither a preset"),
+    (["--gravity", "-1"], "--gravity -1 is outside the valid range [0, 100] m/s^2"),
+    (["--angular-speed", "-1"], "--angular-speed -1 is outside"),
+    (["--points", "1"], "--points 1 is outside"),
+    (["--model", "coulomb"], "invalid choice: 'coulomb'"),
+]
+
+CALIBRATE = [
+    (["--fit", "cohesion,colour"], "unknown parameter 'colour'"),
+    (["--fit", ""], "no parameter to fit"),
+    (["--fit", "cohesion,cohesion"], "parameter listed twice"),
+    (["--solver", "magic"], "unknown solver 'magic'"),
+    (["--model", "nope"], "unknown model 'nope'"),
+    (["--failure-angle", "nope"], "unknown failure-angle rule 'nope'"),
+    (["--rake-law", "nope"], "unknown rake law 'nope'"),
+    (["--fixed", "density"], "is not NAME=VALUE"),
+    (["--fixed", "density=abc"], "'abc' is not a number"),
+    (["--fixed", "colour=3", "--fit", "cohesion"], "unknown fixed parameter 'colour'"),
+    (["--fit", "cohesion,friction_angle", "--fixed", "density=-5"],
+     "--fixed density=-5 is outside the valid range (0, 20000] kg/m^3"),
+    (["--fit", "cohesion,friction_angle", "--fixed", "density=nan"], "--fixed density=nan is outside"),
+    (["--fit", "cohesion,friction_angle", "--fixed", "density=inf"], "--fixed density=inf is outside"),
+    (["--fit", "cohesion,density", "--fixed", "friction_angle=50"],
+     "--fixed friction_angle=50 is outside the valid range [0, "),
+    (["--fit", "cohesion", "--fixed", "cohesion=500"], "cohesion is both fitted (--fit) and fixed"),
+    (["--fixed", "cohesion=1,cohesion=2"], "--fixed gives cohesion twice"),
+    (["--soil", "wet"], "invalid choice: 'wet'"),
+    (["--starts", "0"], "--starts 0 is outside the valid range [1, inf)"),
+    (["--starts", "-1"], "--starts -1 is outside"),
+    (["--starts", "two"], "invalid int value: 'two'"),
+    (["--predict-gravity", "mars"], "gravity 'mars' is neither a preset"),
+    (["--predict-gravity", "-3"], "--predict-gravity -3 is outside the valid range [0, 100] m/s^2"),
+    (["--predict-entry-angle", "95"], "--predict-entry-angle 95 is outside the valid range (0, 90) deg"),
+    (["--predict-entry-angle", "nan"], "--predict-entry-angle nan is outside"),
+    (["--predict-entry-angle", "89"], "--predict-entry-angle 89 deg cuts 201 mm deep"),
+    (["{d}/missing.csv"], "{d}/missing.csv does not exist"),
+    (["{d}/folder"], "{d}/folder is a directory"),
+    (["{d}/empty.csv"], "the file is empty"),
+    (["{d}/binary.csv"], "not a text (UTF-8) file"),
+    (["{d}/nul.csv"], "contains NUL bytes"),
+    (["{d}/utf16.csv"], "save it as UTF-8"),
+    (["{d}/semicolon.csv"], "separated by ';'"),
+    (["{d}/rot45.csv"], "rotation_deg = 45 is outside the sweep [-30, 30] deg"),
+    (["{d}/alpha80.csv"], "entry_angle_deg = 80 deg cuts 169 mm deep"),
+    (["{good}", "{good}"], "is the same file as"),
+    (["{good}", "{d}/copy.csv"], "is a copy (same content) of"),
+    (["{good}", "{d}/dense.csv", "--fit", "cohesion,friction_angle"],
+     "the curve files disagree on density (density_kg_m3: good.csv 1350 kg/m^3, dense.csv 1430"),
+    (["{d}/bare.csv", "--fit", "cohesion"], "friction_angle is not fitted and nothing gives its value"),
+    (["--json", "{d}/folder"], "--json {d}/folder: is a directory"),
+    (["--json", "/nonexistent/x.json"], "--json /nonexistent/x.json: the folder /nonexistent does not exist"),
+    (["--json", "/proc/self/x.json"], "cannot write there"),
+    (["--plot", "{d}/fit.xyz", "--json", "{d}/fit.json"], "--plot {d}/fit.xyz: unknown file format"),
+    (["--plot", "{d}/folder"], "is a directory"),
+    (["--json", "{d}/fig.png", "--plot", "{d}/fig.png"], "name the same file"),
+    (["{good}", "--json", "{good}"], "is one of the input files"),
+]
+
+
+@pytest.mark.parametrize("argv, needle", PREDICT, ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_predict_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["predict", *_fill(argv, inputs)], capsys, Path(inputs["d"]))
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", SWEEP, ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_sweep_rejects(argv, needle, inputs, capsys):
+    argv = ["sweep", "--csv", str(Path(inputs["d"]) / "s.csv"), *_fill(argv, inputs)]
+    line = check_bad_input(argv, capsys, Path(inputs["d"]))
+    assert needle.format(**inputs) in line
+
+
+def test_sweep_without_csv(inputs, capsys):
+    line = check_bad_input(["sweep"], capsys, Path(inputs["d"]))
+    assert "the following arguments are required: --csv" in line
+
+
+def test_sweep_csv_is_a_directory(inputs, capsys):
+    line = check_bad_input(["sweep", "--csv", str(Path(inputs["d"]) / "folder")], capsys, Path(inputs["d"]))
+    assert "is a directory" in line
+
+
+@pytest.mark.parametrize("argv, needle", CALIBRATE, ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_calibrate_rejects(argv, needle, inputs, capsys):
+    # Rows without a curve file run on the shipped example curves (the default).
+    line = check_bad_input(["calibrate", *_fill(argv, inputs)], capsys, Path(inputs["d"]))
+    assert needle.format(**inputs) in line
+
+
+def test_a_failed_write_leaves_no_partial_file(inputs, capsys, monkeypatch):
+    """An error while writing (here: the figure) removes the JSON already written to its
+    temporary name: no output that looks complete is left."""
+    import jaxregolith.calibrate.plots as plots
+
+    def broken(path, *a, **k):
+        Path(path).write_text("half a figure")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(plots, "save_fit_figure", broken)
+    d = Path(inputs["d"])
+    argv = ["calibrate", str(GOOD), "--fit", "cohesion,density", "--json", str(d / "fit.json"),
+            "--plot", str(d / "fit.png")]
+    line = check_bad_input(argv, capsys, d)
+    assert "cannot write" in line and "No space left on device" in line
+
+
+def test_one_subprocess_run_exits_2_with_one_line(tmp_path):
+    """The same contract through a real process (exit status, stderr), once."""
+    env = dict(os.environ, JAXREGOLITH_CPU_DEVICES="1")
+    code = "import sys; from jaxregolith.cli import main; sys.exit(main())"
+    p = subprocess.run([sys.executable, "-c", code, "predict", "--entry-angle", "95"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "jaxregolith predict: error: --entry-angle 95 is outside the valid range (0, 90) deg"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_table_is_big_enough():
+    assert len(PREDICT) + len(SWEEP) + len(CALIBRATE) + 3 >= 50
