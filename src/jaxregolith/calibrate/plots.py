@@ -1,27 +1,58 @@
 """Figures of a calibration: data with the fit, residuals, a prediction band, profile likelihoods.
 
-matplotlib only (Agg backend when writing files); the engines never import this module.
+matplotlib only; the engines and the rest of :mod:`jaxregolith.calibrate` never import this module
+(the command line imports it only when asked for a figure), so matplotlib is imported here at
+module level. Layout: matplotlib's constrained layout, with the legend outside the axes (below
+the figure) so that it never covers data, and a title that wraps instead of being clipped.
 """
 
 from __future__ import annotations
 
 import math
+import textwrap
 from typing import Sequence
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["fit_figure", "profile_figure", "save_fit_figure"]
+from jaxregolith.calibrate.problem import UNITS, model_torque
+
+__all__ = ["fit_figure", "profile_figure", "save_fit_figure", "fit_title"]
+
+TITLE_WIDTH = 95  # characters per title line at the default figure width
+
+
+def fit_title(result) -> str:
+    """The figure's title: model, number of curves, estimates +- standard errors with units."""
+    est = ", ".join(
+        f"{n} = {result.estimates[n]:.4g} ± {result.std_errors[n]:.2g} {UNITS[n]}"
+        for n in result.names
+    )
+    fixed = "; ".join(f"{n} = {v:g} {UNITS.get(n, '')}".rstrip() for n, v in result.fixed.items()
+                      if n in UNITS)
+    text = (f"fit of the {result.spec.config.model} model to {len(result.labels)} curve(s): {est}"
+            + (f" (fixed: {fixed})" if fixed else ""))
+    return "\n".join(textwrap.wrap(text, TITLE_WIDTH))
+
+
+def _warning_text(result) -> str:
+    """The first warning that says the data do not determine the parameters, shortened."""
+    keys = ("NOT IDENTIFIABLE", "LACK OF FIT", "poorly identified")
+    for key in keys:
+        for w in result.warnings:
+            if w.startswith(key):
+                head = w.split(". ")[0].split(": the combination")[0]
+                return "\n".join(textwrap.wrap(f"WARNING: {head} (see the report)", TITLE_WIDTH))
+    return ""
 
 
 def fit_figure(result, prediction=None, profiles: Sequence | None = None):
     """Figure: (top) measured curves and the fitted model, (middle) residuals, (bottom, with
-    ``prediction``) the predicted curve with its confidence band. Returns the Figure."""
-    import matplotlib.pyplot as plt
-
-    from jaxregolith.calibrate.problem import model_torque
-
+    ``prediction``) the predicted curve with its confidence band and prediction interval.
+    Returns the Figure; its axes are, in order, fit, residuals[, prediction]."""
     rows = 2 + (prediction is not None)
-    fig, axes = plt.subplots(rows, 1, figsize=(7.5, 3.0 * rows + 0.5), sharex=False)
+    fig, axes = plt.subplots(rows, 1, figsize=(8.0, 2.9 * rows + 1.6), layout="constrained")
     ax_fit, ax_res = axes[0], axes[1]
     cs = result.curves
     model = np.asarray(model_torque(result.spec.config, result.soil, cs))
@@ -32,27 +63,37 @@ def fit_figure(result, prediction=None, profiles: Sequence | None = None):
     for i, label in enumerate(result.labels):
         m = mask[i]
         col = colors[i % len(colors)]
-        ax_fit.plot(theta[i, m], data[i, m], ".", ms=3, color=col, alpha=0.6, label=label)
-        ax_fit.plot(theta[i, m], model[i, m], "-", lw=1.5, color=col)
+        ax_fit.plot(theta[i, m], data[i, m], ".", ms=3, color=col, alpha=0.6, label=f"{label}: data")
+        ax_fit.plot(theta[i, m], model[i, m], "-", lw=1.5, color=col, label="fit")
         ax_res.plot(theta[i, m], data[i, m] - model[i, m], ".", ms=3, color=col)
-    est = ", ".join(
-        f"{n} = {result.estimates[n]:.4g} ± {result.std_errors[n]:.2g}"
-        for n in result.names
-    )
-    ax_fit.set_title(f"fit ({result.spec.config.model} model): {est}", fontsize=9)
+    fig.suptitle(fit_title(result), fontsize=9)
+    warning = _warning_text(result)
+    if warning:
+        ax_fit.set_title(warning, fontsize=8, color="tab:red", loc="left")
     ax_fit.set_ylabel("torque [N m]")
-    ax_fit.legend(fontsize=7, loc="upper left")
     ax_res.axhline(0.0, color="k", lw=0.8)
     ax_res.set_ylabel("data − fit [N m]")
     ax_res.set_title(f"residuals (RMS {result.rms_Nm:.3g} N m)", fontsize=9)
     for ax in (ax_fit, ax_res):
         ax.set_xlabel("rotation angle θ [deg]")
         ax.grid(alpha=0.3)
+    handles, labels = ax_fit.get_legend_handles_labels()
+    # One entry per curve (data dots; the line of the same colour is its fit) plus one for the
+    # fit, outside the axes so that it covers nothing.
+    keep = [k for k, lab in enumerate(labels) if lab != "fit"] + [labels.index("fit")]
+    fig.legend([handles[k] for k in keep], [labels[k] for k in keep], loc="outside lower center",
+               fontsize=7, ncols=1 if len(keep) > 4 else 2, frameon=False)
     if prediction is not None:
         ax = axes[2]
         th = np.degrees(prediction.theta)
-        ax.fill_between(th, prediction.lower, prediction.upper, alpha=0.3, label="95% band (delta method)")
-        ax.plot(th, prediction.torque, "-", lw=1.5, label="prediction")
+        pct = round(100 * prediction.level)
+        if prediction.prediction_lower is not None:
+            ax.fill_between(th, prediction.prediction_lower, prediction.prediction_upper,
+                            color="tab:blue", alpha=0.12,
+                            label=f"{pct}% prediction interval of a new measurement")
+        ax.fill_between(th, prediction.lower, prediction.upper, color="tab:blue", alpha=0.35,
+                        label=f"{pct}% confidence band of the model curve")
+        ax.plot(th, prediction.torque, "-", color="tab:blue", lw=1.5, label="prediction")
         ax.set_title(
             f"predicted: entry angle {math.degrees(prediction.entry_angle):g} deg, "
             f"g = {prediction.gravity:g} m/s^2",
@@ -61,18 +102,13 @@ def fit_figure(result, prediction=None, profiles: Sequence | None = None):
         ax.set_xlabel("rotation angle θ [deg]")
         ax.set_ylabel("torque [N m]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
+        ax.legend(fontsize=7, loc="lower center", framealpha=0.8)
     return fig
 
 
 def profile_figure(profiles: Sequence):
-    """One panel per :class:`~jaxregolith.calibrate.fitting.Profile`: Δχ² against the value, with the
+    """One panel per :class:`~jaxregolith.calibrate.profiles.Profile`: Δχ² against the value, with the
     95% threshold 3.84."""
-    import matplotlib.pyplot as plt
-
-    from jaxregolith.calibrate.problem import UNITS
-
     n = len(profiles)
     fig, axes = plt.subplots(1, n, figsize=(3.3 * n, 3.0), squeeze=False)
     for ax, pr in zip(axes[0], profiles):
@@ -91,11 +127,7 @@ def profile_figure(profiles: Sequence):
 
 def save_fit_figure(path, result, prediction=None) -> None:
     """Write :func:`fit_figure` to ``path`` (PNG, SVG, PDF by suffix) with the Agg backend."""
-    import matplotlib
-
     matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     fig = fit_figure(result, prediction)
     fig.savefig(path, dpi=120)
     plt.close(fig)
