@@ -9,7 +9,7 @@ Gaussian noise sigma = 0.02 N m unless a row says otherwise. Times are medians o
 after compilation, float64, on whatever CPU runs this (say whether it was shared).
 
 Baseline: SciPy's least_squares (trf, bounds, 2-point Jacobian) on a NumPy transcription of the
-same model (Eqs 4-6 as read in shared/notes/excavation-model.md), same data, same start.
+same model (Eqs 4-6 as read in jaxregolith.excavation.paper), same data, same start.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from jaxregolith.calibrate import (  # noqa: E402
     fit_batch,
     make_problem,
     recursive_init,
+    recursive_run,
     recursive_updater,
     stack_curves,
     synthetic_curves,
@@ -68,7 +69,7 @@ def numpy_paper_torque(p, theta, alpha, g, w=0.04, radius=0.205, delta=math.radi
 
 
 def scipy_baseline(curves, truth, repeats):
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # the baseline only (scipy is a test extra)
 
     scale = np.asarray([1000.0, 0.5, 1000.0])
     thetas = [c.theta for c in curves]
@@ -158,7 +159,6 @@ def main(argv=None):
         st = jax.block_until_ready(upd(st, i1, th, tq))
         ts.append(time.perf_counter() - t)
     out["update_us_median"] = 1e6 * float(np.median(ts))
-    from jaxregolith.calibrate import recursive_run
 
     s0 = recursive_init(spec, prob, cs)
     ms_scan = _median_ms(lambda: recursive_run(spec, prob, cs, s0, 0.02), max(3, reps // 5))

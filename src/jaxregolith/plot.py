@@ -31,6 +31,8 @@ def plot_torque_curve(
 
     Returns the path written.
     """
+    # Deferred: matplotlib is heavy and only this function needs it (the CLI imports this module
+    # for --plot alone).
     import matplotlib
 
     matplotlib.use("Agg")

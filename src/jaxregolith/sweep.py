@@ -33,8 +33,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxregolith.excavation import ModelConfig, Response, Summary, summarize, torque_curve
-from jaxregolith.excavation.curve import DEFAULT_POINTS
+from jaxregolith.excavation import (
+    DEFAULT_POINTS,
+    ModelConfig,
+    Response,
+    Summary,
+    check_inputs,
+    summarize,
+    torque_curve,
+)
 from jaxregolith.params import Operation, Soil, Tool
 from jaxregolith.errors import InputError
 
@@ -247,8 +254,6 @@ def evaluate(
     Returns:
       :class:`SweepResult`: curves ``(B, n_points)``, summaries ``(B,)``.
     """
-    from jaxregolith.excavation import check_inputs
-
     if n_points < 2:
         raise InputError(f"n_points = {n_points} is outside the valid range [2, inf)")
     if check:

@@ -210,6 +210,8 @@ def implicit_solution(res_fn, u_star, data):
 
 def _jaxopt_lm(res_fn, u0, data, options, normal_fn=None):
     del normal_fn  # jaxopt computes its own Jacobian
+    # Deferred on purpose: importing jaxopt costs ~0.5 s and prints a DeprecationWarning (it is
+    # unmaintained), so only a fit that asks for this solver pays for it.
     from jaxregolith.calibrate import _jaxopt_backend
 
     return _jaxopt_backend.levenberg_marquardt(

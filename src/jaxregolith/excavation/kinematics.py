@@ -12,7 +12,8 @@ radius ``L`` about the pivot) touches the surface at the entry angle ``alpha``. 
 The tip moves along ``(cos(theta), sin(theta))``: forward and down before the lowest point,
 forward and up after it.
 
-Rake-angle laws (the paper's ambiguity, see ``shared/notes/excavation-model.md``):
+Rake-angle laws (the paper's ambiguity: Table 1 gives one rake range, 20-40 deg, while the plate's
+inclination changes along the sweep):
 
 * ``"entry"`` (default, the one Table 1 implies): the rake angle stays equal to the entry angle,
   ``beta(theta) = alpha``, and depth carries the shape of the curve. Table 1's rake range 20-40 deg

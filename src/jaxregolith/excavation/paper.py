@@ -1,6 +1,6 @@
 """The paper's simplified excavation torque (Jin et al. 2025, Eqs 4-6), as printed.
 
-Our reading (``shared/notes/excavation-model.md``; the paper's copy prints "cos beta" where Eq 1 has
+Our reading (the paper's copy prints "cos beta" where Eq 1 has
 cot beta, and we read cot beta)::
 
     T  = T1 + T2
