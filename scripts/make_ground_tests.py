@@ -17,6 +17,7 @@ Run from the repository root:  PYTHONPATH=src python scripts/make_ground_tests.p
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -41,8 +42,13 @@ SEED = 315
 OUT = Path(__file__).resolve().parents[1] / "data" / "ground_tests"
 
 
-def main() -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description="write the synthetic ground-test curves")
+    ap.add_argument("--out", type=Path, default=OUT,
+                    help="folder to write to (default: data/ground_tests; another folder lets you "
+                    "check that the shipped files are reproduced byte for byte)")
+    out = ap.parse_args(argv).out
+    out.mkdir(parents=True, exist_ok=True)
     soil = params.soil_preset(SOIL_STATE)
     tool = params.shovel_preset()
     curves = synthetic_curves(
@@ -50,7 +56,7 @@ def main() -> None:
     )
     for alpha, c in zip(ENTRY_ANGLES_DEG, curves):
         depth = np.asarray(kinematics.depth(c.theta, c.entry_angle, float(tool.radius)))
-        path = OUT / f"jlu6_medium_alpha{alpha:g}_earth.csv"
+        path = out / f"jlu6_medium_alpha{alpha:g}_earth.csv"
         write_torque_csv(
             path,
             {
@@ -80,7 +86,7 @@ def main() -> None:
                 "noise_seed": f"{SEED} (numpy default_rng; curves drawn in order 25, 30, 35 deg)",
             },
         )
-        print(f"wrote {path.relative_to(OUT.parents[1])}: peak {c.torque.max():.3f} N m")
+        print(f"wrote {path}: peak {c.torque.max():.3f} N m")
 
 
 if __name__ == "__main__":

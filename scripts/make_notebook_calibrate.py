@@ -27,7 +27,8 @@ with the paper's torque model (Eqs 4–6: *T = T1 + T2*, T1 ∝ g γ d², T2 ∝
 3. profile likelihoods;
 4. **identifiability**: what one Earth ground test can and cannot determine, and what curves at
    other entry angles or in lunar gravity add;
-5. a **lunar prediction** with a confidence band;
+5. a **lunar prediction** with the confidence band of the model curve and the prediction
+   interval of a new measurement;
 6. the **on-orbit** recursive estimator.
 
 > The example curves in `data/ground_tests/` are **synthetic** — the paper's measured curves are
@@ -134,14 +135,19 @@ for w in r1.warnings:
     print("WARNING:", w)"""),
     md("""## 5. Predicting the lunar torque
 
-With the parameters from the three Earth curves, predict the 30° sweep in lunar gravity. The band
-is the delta-method 95% confidence band of the model curve, Jᵀ Cov J with J = ∂T/∂p, from the fit's
-covariance. Since the data are synthetic we can draw the true lunar curve too."""),
+With the parameters from the three Earth curves, predict the 30° sweep in lunar gravity. Two
+bands, for two questions: the **confidence band of the model curve** (delta method, Jᵀ Cov J with
+J = ∂T/∂p, from the fit's covariance) says where the *mean* lunar torque lies; the **prediction
+interval of a new measurement** adds the fit's residual σ and says where one new, noisy sample would
+lie. Neither includes the error of the model itself at lunar gravity (Earth curves cannot test how
+the torque scales with g). Since the data are synthetic we can draw the true lunar curve too."""),
     code("""pred = calibrate.predict(result, gravity="moon", entry_angle_deg=30.0)
 truth_moon = calibrate.synthetic_curve(soil, 30.0, gravity="moon", n_points=pred.theta.size)
 i = pred.torque.argmax()
-print(f"predicted lunar peak {pred.torque[i]:.4f} N m, 95% band [{pred.lower[i]:.4f}, {pred.upper[i]:.4f}], "
-      f"true {truth_moon.torque[i]:.4f} N m")
+print(f"predicted lunar peak {pred.torque[i]:.4f} N m (true {truth_moon.torque[i]:.4f} N m)")
+print(f"  95% confidence band of the model curve   [{pred.lower[i]:.4f}, {pred.upper[i]:.4f}] N m")
+print(f"  95% prediction interval of a measurement [{pred.prediction_lower[i]:.4f}, "
+      f"{pred.prediction_upper[i]:.4f}] N m (residual sigma {pred.sigma:.3f} N m)")
 fig = fit_figure(result, pred)
 fig.axes[2].plot(np.degrees(truth_moon.theta), truth_moon.torque, "k--", lw=1, label="true (synthetic)")
 fig.axes[2].legend(fontsize=7)
