@@ -103,7 +103,8 @@ def test_one_compile_per_shape(soil):
     n0 = fit_arrays._cache_size()
     fit(b)  # other data, other angles, same shapes: no new compile
     assert fit_arrays._cache_size() == n0
-    fit(synthetic_curves(soil, [25.0, 30.0], noise_Nm=0.02, seed=1))  # new shape: one more
+    # A shape no other test uses (the cache is shared by the whole session): one more compile.
+    fit(synthetic_curves(soil, [25.0, 30.0], noise_Nm=0.02, seed=1, n_points=173))
     assert fit_arrays._cache_size() == n0 + 1
 
 
