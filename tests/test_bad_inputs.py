@@ -260,5 +260,110 @@ def test_one_subprocess_run_exits_2_with_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+# ---- the DEM's sub-commands (each row is rejected before any pour or compile) ---------------
+
+_EXC = ["--entry-angle", "25", "--bulk-density", "1524", "--scale", "tiny"]
+
+DEM_EXCAVATE = [
+    (["--entry-angle", "70", "--bulk-density", "1524", "--out", "{d}/o"],
+     "--entry-angle 70 is outside the valid range [1, 45] deg"),
+    (["--entry-angle", "0.5", "--bulk-density", "1524", "--out", "{d}/o"], "--entry-angle 0.5"),
+    (["--entry-angle", "-25", "--bulk-density", "1524", "--out", "{d}/o"], "--entry-angle -25"),
+    (["--entry-angle", "nan", "--bulk-density", "1524", "--out", "{d}/o"], "--entry-angle nan"),
+    (["--entry-angle", "inf", "--bulk-density", "1524", "--out", "{d}/o"], "--entry-angle inf"),
+    (["--entry-angle", "twenty", "--bulk-density", "1524", "--out", "{d}/o"],
+     "invalid float value: 'twenty'"),
+    (["--entry-angle", "25", "--bulk-density", "90", "--out", "{d}/o"],
+     "--bulk-density 90 is outside the valid range [500, 3000] kg/m^3"),
+    (["--entry-angle", "25", "--bulk-density=-1524", "--out", "{d}/o"], "--bulk-density -1524"),
+    (["--entry-angle", "25", "--bulk-density", "nan", "--out", "{d}/o"], "--bulk-density nan"),
+    (["--entry-angle", "25", "--bulk-density", "1524"], "the following arguments are required: --out"),
+    ([*_EXC, "--gravity", "mars", "--out", "{d}/o"], "gravity 'mars' is neither a preset"),
+    ([*_EXC, "--gravity", "0", "--out", "{d}/o"],
+     "--gravity 0 is outside the valid range (0, 100] m/s^2 (a bed needs gravity"),
+    ([*_EXC, "--gravity=-9.8", "--out", "{d}/o"], "--gravity -9.8 is outside the valid range"),
+    ([*_EXC, "--gravity", "inf", "--out", "{d}/o"], "--gravity inf is outside"),
+    ([*_EXC, "--scale", "huge", "--out", "{d}/o"], "argument --scale: invalid choice: 'huge'"),
+    ([*_EXC, "--method", "vibrate", "--out", "{d}/o"], "argument --method: invalid choice"),
+    ([*_EXC, "--cull-margin=-1", "--out", "{d}/o"], "--cull-margin -1: must be a number of diameters"),
+    ([*_EXC, "--cull-margin", "nan", "--out", "{d}/o"], "--cull-margin nan"),
+    ([*_EXC, "--cull-margin", "3", "--no-cull", "--out", "{d}/o"],
+     "--cull-margin and --no-cull contradict each other"),
+    ([*_EXC, "--checkpoint-every", "0", "--out", "{d}/o"], "--checkpoint-every 0: must be >= 1"),
+    ([*_EXC, "--seed", "one", "--out", "{d}/o"], "argument --seed: invalid int value"),
+    ([*_EXC, "--out", "{good}"], "exists and is not a directory"),
+    ([*_EXC, "--out", "{good}/sub"], "is a file, so the folder cannot be made there"),
+    ([*_EXC, "--out", "/proc/self/jaxregolith_out"], "cannot"),
+    ([*_EXC, "--out", "{d}/o", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+]
+
+DEM_STUDY = [
+    (["--digging-angles", "100", "--out", "{d}/s"], "--digging-angles: 100 deg is outside [2, 90]"),
+    (["--digging-angles", "50,abc", "--out", "{d}/s"], "must be a comma-separated list of numbers"),
+    (["--digging-angles", ",", "--out", "{d}/s"], "--digging-angles is empty"),
+    (["--digging-angles", "50,nan", "--out", "{d}/s"], "nan is not a finite number"),
+    (["--bulk-densities", "1524,90", "--out", "{d}/s"], "--bulk-densities 90 is outside"),
+    (["--gravity", "earth", "--gravity", "pluto", "--out", "{d}/s"], "gravity 'pluto'"),
+    (["--jobs", "0", "--out", "{d}/s"], "--jobs 0: must be >= 1"),
+    (["--scale", "huge", "--out", "{d}/s"], "invalid choice: 'huge'"),
+    (["--cull-margin=-2", "--out", "{d}/s"], "--cull-margin -2"),
+    (["--out", "{good}"], "exists and is not a directory"),
+]
+
+DEM_VALIDATE = [
+    (["--case", "nope"], "unknown validation case 'nope'"),
+    (["--json", "{d}/folder"], "is a directory; give a file name"),
+    (["--json", "/nonexistent/x.json"], "the folder /nonexistent does not exist"),
+    (["--json", "{good}/x.json"], "is not a directory"),
+]
+
+_ids = lambda v: " ".join(v) if isinstance(v, list) else None  # noqa: E731
+
+
+@pytest.mark.parametrize("argv, needle", DEM_EXCAVATE, ids=_ids)
+def test_dem_excavate_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "excavate", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem excavate: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_STUDY, ids=_ids)
+def test_dem_study_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "study", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem study: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_VALIDATE, ids=_ids)
+def test_dem_validate_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "validate", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem validate: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-2", "1.5", " "])
+def test_a_bad_device_count_is_one_line(value, inputs, capsys, monkeypatch):
+    """JAXREGOLITH_CPU_DEVICES is read by every command before its work (issue 17, item 9)."""
+    monkeypatch.setenv("JAXREGOLITH_CPU_DEVICES", value)
+    for argv in (["predict"], ["dem", "validate", "--case", "jkr_pull_off"]):
+        line = check_bad_input(argv, capsys, Path(inputs["d"]),
+                               prefix=f"jaxregolith {' '.join(argv[:2 if argv[0] == 'dem' else 1])}: error:")
+        assert f"JAXREGOLITH_CPU_DEVICES = {value!r} must be an integer >= 1" in line
+
+
+TOP = [
+    (["frobnicate"], "jaxregolith: error: argument COMMAND: invalid choice: 'frobnicate'"),
+    (["dem", "frobnicate"], "jaxregolith dem: error: argument DEM_COMMAND: invalid choice"),
+    (["predict", "--nonsense"], "jaxregolith predict: error: unrecognized arguments: --nonsense"),
+]
+
+
+@pytest.mark.parametrize("argv, needle", TOP, ids=_ids)
+def test_unknown_commands_and_options(argv, needle, inputs, capsys):
+    line = check_bad_input(argv, capsys, Path(inputs["d"]), prefix=needle.split(":")[0] + ":")
+    assert needle in line
+
+
 def test_the_table_is_big_enough():
-    assert len(PREDICT) + len(SWEEP) + len(CALIBRATE) + 3 >= 50
+    rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, TOP)
+    assert sum(len(r) for r in rows) + 5 + 3 >= 79

@@ -14,7 +14,6 @@ a function-local import counts too.
 import ast
 import pathlib
 
-import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "src" / "jaxregolith"
 ENGINES = {"dem", "excavation", "params"}

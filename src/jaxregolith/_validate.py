@@ -28,8 +28,9 @@ def check_range(
     lo_open: bool = False,
     hi_open: bool = False,
     to_display=None,
+    hint: str | None = None,
 ) -> None:
-    """Raise ``ValueError`` if a concrete ``value`` (scalar or array) leaves [lo, hi].
+    """Raise :class:`InputError` if a concrete ``value`` (scalar or array) leaves [lo, hi].
 
     ``to_display`` converts values for the message (e.g. ``math.degrees`` for angles held in
     radians but shown to users in degrees). Traced values are not checked.
@@ -46,14 +47,12 @@ def check_range(
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
         u = f" {unit}" if unit else ""
+        valid = f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
         err = InputError(
-            f"{name} = {conv(offending):g}{u} is outside the valid range "
-            f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
+            f"{name} = {conv(offending):g}{u} is outside the valid range {valid}"
+            + (f" ({hint})" if hint else ""),
+            parameter=name, value=conv(offending), valid_range=valid, hint=hint,
         )
-        # What the message says, as data: lets a caller (the command line) name the option the
-        # user typed instead of the library's parameter name, without parsing the message.
-        err.parameter, err.value = name, conv(offending)
-        err.valid_range = f"{lb}{conv(lo):g}, {conv(hi):g}{rb}{u}"
         raise err
 
 

@@ -15,4 +15,19 @@ __all__ = ["InputError"]
 
 
 class InputError(ValueError):
-    """Input outside what jaxregolith accepts; the message says what was wrong and what to do."""
+    """Input outside what jaxregolith accepts; the message says what was wrong and what to do.
+
+    A range error also carries what its message says as data, so that a caller (the command
+    line) can name the option the user typed instead of the library's parameter name without
+    parsing the text: ``parameter`` (the library's name), ``value`` (as shown, e.g. in
+    degrees), ``valid_range`` (e.g. ``"[1, 45] deg"``) and ``hint`` (what the range means, or
+    None).
+    """
+
+    def __init__(self, message: str, *, parameter: str | None = None, value=None,
+                 valid_range: str | None = None, hint: str | None = None):
+        super().__init__(message)
+        self.parameter = parameter
+        self.value = value
+        self.valid_range = valid_range
+        self.hint = hint

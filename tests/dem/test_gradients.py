@@ -1,6 +1,5 @@
 """Reverse-mode gradients through rollouts: finite differences vs autodiff, checkpointing."""
 
-import math
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +8,7 @@ import pytest
 from jax.test_util import check_grads
 
 from jaxregolith import dem
-from jaxregolith.dem.validate import RADIUS, uniform_params
+from jaxregolith.dem.validate import RADIUS
 
 BOX = dem.Box((0, 0, -0.005), (0.012, 0.012, 0.02), (True, True, False))
 BASE = dict(restitution=0.5, static_friction=0.4, surface_energy=0.1, density=2900.0,

@@ -3,7 +3,6 @@
 One bed is poured per session (module fixture) and reused; the sweeps are short (0.4 s).
 """
 
-import math
 
 import jax.numpy as jnp
 import numpy as np

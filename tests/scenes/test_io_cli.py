@@ -29,7 +29,7 @@ def test_vtk_particles_and_mesh_round_trip(tmp_path):
 @pytest.mark.parametrize("argv, words", [
     (["--entry-angle", "70", "--bulk-density", "1524"], ["--entry-angle 70", "[1, 45]"]),
     (["--entry-angle", "25", "--bulk-density", "90"], ["--bulk-density 90", "[500, 3000]"]),
-    (["--entry-angle", "25", "--bulk-density", "1524", "--gravity", "mars"], ["--gravity", "mars"]),
+    (["--entry-angle", "25", "--bulk-density", "1524", "--gravity", "mars"], ["gravity", "mars"]),
 ])
 def test_cli_errors(tmp_path, capsys, argv, words):
     rc = main(["dem", "excavate", *argv, "--out", str(tmp_path / "o"), "--scale", "tiny"])

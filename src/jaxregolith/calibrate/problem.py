@@ -208,10 +208,10 @@ def make_problem(
         err = InputError(
             f"friction_angle = {math.degrees(values['friction_angle']):g} deg is outside the valid "
             f"range [0, {math.degrees(phi_max):.2f}] deg for these curves (the wedge angle would "
-            "reach 180 deg)"
+            "reach 180 deg)",
+            parameter="friction_angle", value=math.degrees(values["friction_angle"]),
+            valid_range=f"[0, {math.degrees(phi_max):.2f}] deg for these curves",
         )
-        err.parameter, err.value = "friction_angle", math.degrees(values["friction_angle"])
-        err.valid_range = f"[0, {math.degrees(phi_max):.2f}] deg for these curves"
         raise err
 
     bounds = dict(bounds or {})

@@ -25,7 +25,7 @@ import jax
 from jaxregolith import __version__
 from jaxregolith._xla import cpu_devices
 from jaxregolith.cli import calibrate, dem, predict, sweep
-from jaxregolith.cli._common import CLIError
+from jaxregolith.cli._common import CLIError, OneLineParser
 from jaxregolith.errors import InputError
 
 __all__ = ["CLIError", "Terminated", "build_parser", "main"]
@@ -42,16 +42,8 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with its errors in one line (``jaxregolith dem excavate: error: ...``, exit 2),
-    like every other input error, pointing at ``--help`` for the usage."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = OneLineParser(
         prog="jaxregolith",
         description=(
             "Differentiable lunar-regolith excavation: predict the torque of a swing-arm "
@@ -79,7 +71,11 @@ def _command_name(args) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named for the sub-command they were given to, not the top-level parser
+        name = _command_name(args)
+        parser.exit(2, f"{name}: error: unrecognized arguments: {' '.join(extra)} "
+                       f"(see {name} --help)\n")
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2

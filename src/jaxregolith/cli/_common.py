@@ -23,7 +23,7 @@ __all__ = [
     "CLIError",
     "add_model_options",
     "model_config",
-    "one_line_errors",
+    "OneLineParser",
     "option_names",
     "check_distinct",
     "output_errors",
@@ -134,22 +134,21 @@ def staged_outputs():
             os.replace(tmp, final)
 
 
-def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Make ``parser`` report a command-line error (unknown option, invalid choice, missing value)
-    as one line ``<prog>: error: <message>`` and exit with status 2, like every other user error,
-    instead of argparse's usage block. A value that starts with '-' (``--density -1,1000``) is
-    taken by argparse for an option; the message then says how to pass it."""
+class OneLineParser(argparse.ArgumentParser):
+    """argparse reporting a command-line error (unknown option, invalid choice, missing value)
+    as one line ``<prog>: error: <message>`` with exit status 2, like every other user error,
+    instead of its usage block. Sub-command parsers are of the same class (``add_subparsers``
+    makes its parsers of the parent's class). A value that starts with '-'
+    (``--density -1,1000``) is taken by argparse for an option; the message then says how to
+    pass it."""
 
-    def error(message: str):
+    def error(self, message: str):
         m = re.match(r"argument (\S+?)(?:/\S+)?: expected one argument$", message)
         if m:
             message += (
                 f" (a value that starts with '-' must be attached with '=': {m.group(1)}=-1,1000)"
             )
-        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
-
-    parser.error = error
-    return parser
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 @contextlib.contextmanager
@@ -165,7 +164,8 @@ def option_names(options: Mapping[str, str]):
         if name not in options or not hasattr(exc, "valid_range"):
             raise
         typed = options[name].format(value=exc.value)
-        raise CLIError(f"{typed} is outside the valid range {exc.valid_range}") from None
+        hint = f" ({exc.hint})" if getattr(exc, "hint", None) else ""
+        raise CLIError(f"{typed} is outside the valid range {exc.valid_range}{hint}") from None
 
 
 def check_distinct(paths: Mapping[str, str | None], inputs=()) -> None:

@@ -23,7 +23,6 @@ from jaxregolith.cli._common import (
     CLIError,
     check_distinct,
     check_output_file,
-    one_line_errors,
     option_names,
     output_errors,
     plot_formats,
@@ -55,7 +54,6 @@ def register(subparsers) -> None:
             "(synthetic, data/ground_tests/)."
         ),
     )
-    one_line_errors(p)
     p.add_argument("files", nargs="*", metavar="FILE", help="torque-curve CSV files (schema 1)")
     p.add_argument(
         "--fit",

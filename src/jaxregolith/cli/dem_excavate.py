@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from jaxregolith.cli._common import check_output_dir
+from jaxregolith.cli._common import check_output_dir, option_names
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
 from jaxregolith.scenes.study import run_study
@@ -121,18 +121,11 @@ def _margin_arg(args):
     return args.cull_margin
 
 
-def _option_error(exc: InputError, names: dict) -> InputError:
-    """The library's message with its parameter names replaced by the options typed."""
-    msg = str(exc)
-    for inner, option in names.items():
-        for sep in (" = ", " "):
-            if msg.startswith(inner + sep):
-                return InputError(f"{option} {msg[len(inner) + len(sep):]}")
-    return exc
-
-
-_SCENE_OPTIONS = {"entry angle": "--entry-angle", "bulk density": "--bulk-density",
-                  "gravity": "--gravity", "scale": "--scale"}
+#: The library's parameter names -> the options a user types (messages name the latter).
+_SCENE_OPTIONS = {"entry_angle": "--entry-angle {value:g}", "bulk_density": "--bulk-density {value:g}",
+                  "gravity": "--gravity {value:g}"}
+_STUDY_OPTIONS = {"entry_angle": "--digging-angles (half of it: {value:g})",
+                  "bulk_density": "--bulk-densities {value:g}", "gravity": "--gravity {value:g}"}
 
 
 def _excavate(args) -> int:
@@ -140,11 +133,9 @@ def _excavate(args) -> int:
     margin = _margin_arg(args)
     if args.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every {args.checkpoint_every}: must be >= 1 sample")
-    try:  # every input checked before anything is written
+    with option_names(_SCENE_OPTIONS):  # every input checked before anything is written
         make_scene(args.entry_angle, args.bulk_density, args.gravity, args.scale,
                    method=args.method, cull_margin_d=margin, seed=args.seed)
-    except InputError as exc:
-        raise _option_error(exc, _SCENE_OPTIONS) from None
     summary = run_one(args.entry_angle, args.bulk_density, args.gravity, args.scale, out,
                       method=args.method, cull_margin_d=margin, seed=args.seed,
                       progress=not args.no_progress,
@@ -170,14 +161,10 @@ def _study(args) -> int:
                              "sweep 2 alpha)")
         for rho in dens:
             for g in gravities:
-                try:
+                with option_names(_STUDY_OPTIONS):
                     make_scene(a / 2.0, rho, g, args.scale, method=args.method,
                                cull_margin_d=margin, seed=args.seed,
                                bed_entry_angle_deg=max(angles) / 2.0)
-                except InputError as exc:
-                    raise _option_error(exc, {"bulk density": "--bulk-densities",
-                                              "gravity": "--gravity",
-                                              "entry angle": "--digging-angles (half of it)"}) from None
     rows = run_study(out, angles, dens, gravities, scale=args.scale, method=args.method,
                      cull_margin_d=margin, seed=args.seed,
                      progress=not args.no_progress, jobs=args.jobs)

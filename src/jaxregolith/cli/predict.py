@@ -24,7 +24,6 @@ from jaxregolith.cli._common import (
     degrees,
     metadata_for,
     model_config,
-    one_line_errors,
     operation_from_values,
     option_names,
     output_errors,
@@ -147,7 +146,6 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    one_line_errors(parser)
     add_soil_options(parser)
     add_model_options(parser)
     out = parser.add_argument_group("output")

@@ -31,7 +31,6 @@ from jaxregolith.cli._common import (
     check_output_file,
     degrees,
     model_config,
-    one_line_errors,
     option_names,
     output_errors,
     soil_from_values,
@@ -140,7 +139,6 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    one_line_errors(parser)
     add_soil_options(parser, many=True)
     add_model_options(parser)
     out = parser.add_argument_group("output")

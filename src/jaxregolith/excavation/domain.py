@@ -23,6 +23,7 @@ Three nested limits, from the mathematical to the experimental:
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,9 @@ from jaxregolith import params
 from jaxregolith._validate import is_concrete
 from jaxregolith.errors import InputError
 from jaxregolith.excavation._safe import ANGLE_MARGIN
+
+if TYPE_CHECKING:  # annotations only (torque imports this module)
+    from jaxregolith.excavation.torque import ModelConfig
 
 __all__ = [
     "ANGLE_MARGIN",
@@ -99,10 +103,10 @@ def check_geometry(tool, entry_angle, *, name: str = "entry_angle") -> None:
             f"(l = {1e3 * float(tool.length):.0f} mm): the whole plate would be below the surface "
             "and the arm would dig, which the wedge models do not describe; the tool's geometry "
             f"allows entry angles up to {math.degrees(limit):.2f} deg (the paper tested "
-            f"{_deg_range()} deg)"
+            f"{_deg_range()} deg)",
+            parameter=name, value=math.degrees(a),
+            valid_range=f"(0, {math.degrees(limit):.2f}] deg",
         )
-        err.parameter, err.value = name, math.degrees(a)
-        err.valid_range = f"(0, {math.degrees(limit):.2f}] deg"
         raise err
 
 
@@ -157,7 +161,7 @@ def check_inputs(config: ModelConfig, soil, tool, operation, *, names=None) -> N
     Leaves may be arrays (a batch): every entry is checked. ``names`` maps parameter names
     (``entry_angle``, ``friction_angle``, ``external_friction_angle``) to what the messages about
     combinations should call them (e.g. the command-line options); single out-of-range values
-    carry ``parameter``, ``value`` and ``valid_range`` attributes for the same purpose.
+    carry ``parameter``, ``value`` and ``valid_range`` (:class:`~jaxregolith.errors.InputError`) for the same purpose.
 
     The raised error is an :class:`~jaxregolith.errors.InputError` (a ``ValueError``).
     """
@@ -200,8 +204,8 @@ def check_inputs(config: ModelConfig, soil, tool, operation, *, names=None) -> N
         err = InputError(
             f"entry_angle = {math.degrees(worst):g} deg is outside the valid range "
             f"(0, {limit_deg:.4g}) deg for the {config.rake_law} rake law (the rake angle must "
-            "stay below 90 deg)"
+            "stay below 90 deg)",
+            parameter="entry_angle", value=math.degrees(worst),
+            valid_range=f"(0, {limit_deg:.4g}) deg (the {config.rake_law} rake law)",
         )
-        err.parameter, err.value = "entry_angle", math.degrees(worst)
-        err.valid_range = f"(0, {limit_deg:.4g}) deg (the {config.rake_law} rake law)"
         raise err

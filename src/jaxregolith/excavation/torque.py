@@ -14,7 +14,6 @@ as in the paper's torque. With the default rake law beta = alpha, beta + delta +
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import jax

@@ -67,6 +67,7 @@ from dataclasses import asdict, dataclass, replace
 import jax
 import jax.numpy as jnp
 
+from jaxregolith._validate import check_range
 from jaxregolith.dem.config import rayleigh_time
 from jaxregolith.dem.materials import table5_params
 from jaxregolith.errors import InputError
@@ -208,15 +209,15 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
     :class:`ExcavationScene` field."""
     if scale not in SCALES:
         raise InputError(f"scale = {scale!r} is not a scale; choose one of {', '.join(SCALES)}")
-    if not (math.isfinite(entry_angle_deg) and 1.0 <= entry_angle_deg <= 45.0):
-        raise InputError(f"entry angle = {entry_angle_deg!r} deg is outside the valid range "
-                         "[1, 45] deg (the paper's digging angles 30/50/70 deg are entry angles "
-                         "15/25/35 deg)")
-    if not (math.isfinite(bulk_density) and 500.0 <= bulk_density <= 3000.0):
-        raise InputError(f"bulk density = {bulk_density!r} kg/m^3 is outside [500, 3000] kg/m^3")
+    check_range("entry_angle", entry_angle_deg, 1.0, 45.0, unit="deg",
+                hint="the paper's digging angles 30/50/70 deg are entry angles 15/25/35 deg")
+    if bed_entry_angle_deg is not None:
+        check_range("bed_entry_angle", bed_entry_angle_deg, entry_angle_deg, 45.0, unit="deg",
+                    hint="the bed is sized for an entry angle at least the scene's")
+    check_range("bulk_density", bulk_density, 500.0, 3000.0, unit="kg/m^3")
     g = resolve_gravity(gravity)
-    if g <= 0:
-        raise InputError(f"gravity = {g} m/s^2 must be > 0 for a bed to rest on its floor")
+    check_range("gravity", g, 0.0, 100.0, unit="m/s^2", lo_open=True,
+                hint="a bed needs gravity to rest on its floor")
     alpha = math.radians(entry_angle_deg)
     alpha_bed = math.radians(bed_entry_angle_deg) if bed_entry_angle_deg else alpha
     if scale == "paper":
