@@ -1,7 +1,7 @@
 """Every model against an independent float64 NumPy evaluation of its formula at random points.
 
 The reference formulas below are written from the paper (Jin et al. 2025, Eqs 1-6) and
-``shared/notes/excavation-model.md``, not from the library: each model is written in its own
+``docs/excavation-model.md``, not from the library: each model is written in its own
 published form (Swick-Perumpral's Eq 1, the paper's Eq 4-6, McKyes' D-form, Reece's N-factors).
 """
 
