@@ -176,10 +176,12 @@ def test_cpu_devices_rejects_a_bad_count(monkeypatch):
     with pytest.raises(ValueError, match="JAXREGOLITH_CPU_DEVICES = 'abc'"):
         jaxregolith.cpu_devices()
     monkeypatch.setenv("JAXREGOLITH_CPU_DEVICES", "0")
-    with pytest.raises(ValueError, match="n = 0 CPU devices"):
+    with pytest.raises(ValueError, match="JAXREGOLITH_CPU_DEVICES = '0' must be an integer >= 1"):
         jaxregolith.cpu_devices()
-    # once JAX has started (the test session keeps one device) the count is fixed
     monkeypatch.delenv("JAXREGOLITH_CPU_DEVICES")
+    with pytest.raises(ValueError, match="n = 0 CPU devices"):
+        jaxregolith.cpu_devices(0)
+    # once JAX has started (the test session keeps one device) the count is fixed
     import jax
 
     assert jaxregolith.cpu_devices(2) == len(jax.devices("cpu"))

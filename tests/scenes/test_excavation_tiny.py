@@ -18,11 +18,6 @@ ENTRY = 10.0
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("beds")
-
-
-@pytest.fixture(scope="module")
 def scene():
     # a 4-diameter culling margin (the default, 5 d, leaves every particle of this small bed
     # mobile, and the culled run would not differ from the full one)
@@ -30,8 +25,10 @@ def scene():
 
 
 @pytest.fixture(scope="module")
-def bed(scene, cache):
-    return prepare_bed(scene, cache_dir=cache)
+def bed(scene, tiny_bed_cache):
+    bed = prepare_bed(scene, cache_dir=tiny_bed_cache)
+    assert (tiny_bed_cache / f"bed-{scene.bed_key()}.npz").is_file()  # the shared pour
+    return bed
 
 
 @pytest.fixture(scope="module")

@@ -2,13 +2,15 @@
 
 A subprocess runs the tiny scene with a checkpoint after every sample; it is killed with
 SIGKILL once a random number of samples is done (at most the samples since the last
-checkpoint are lost), the same command in a second subprocess resumes and is interrupted with
-SIGINT (it saves a checkpoint on the way out and exits 130), and the same command in this
-process finishes the run. Its torque.csv rows must equal those of an uninterrupted run, bit for
+checkpoint are lost); the same command, in this process, resumes and is interrupted as Ctrl-C
+interrupts it (``_thread.interrupt_main``: a KeyboardInterrupt in the main thread, what SIGINT
+raises; it saves a checkpoint on the way out and exits 130), and the same command finishes the
+run. Its torque.csv rows must equal those of an uninterrupted run, bit for
 bit (one device, float64: the state is saved exactly and the same compiled code continues it),
 and its summary must account for all three sessions and list every snapshot.
 """
 
+import _thread
 import csv
 import json
 import os
@@ -18,25 +20,26 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
 from jaxregolith.cli import Terminated, main
 from jaxregolith.scenes import excavation as ex
-from jaxregolith.scenes.bed_cache import bed_path, prepare_bed
+from jaxregolith.scenes.bed_cache import bed_path
 
 ARGS = ["dem", "excavate", "--entry-angle", "10", "--bulk-density", "1524", "--gravity", "earth",
         "--scale", "tiny", "--no-progress", "--checkpoint-every", "1"]
 
 
 @pytest.fixture(scope="module")
-def bed_file(tmp_path_factory):
-    """The tiny scene's bed, poured once (every run below finds it in its checkpoint folder)."""
-    scene = ex.make_scene(10.0, 1524.0, "earth", "tiny")
-    cache = tmp_path_factory.mktemp("bed")
-    prepare_bed(scene, cache_dir=cache)
-    return bed_path(scene, cache)
+def bed_file(tiny_bed_cache):
+    """The tiny scene's bed (conftest.py pours it once; every run below finds it in its
+    checkpoint folder)."""
+    path = bed_path(ex.make_scene(10.0, 1524.0, "earth", "tiny"), tiny_bed_cache)
+    assert path.is_file()
+    return path
 
 
 def _seeded_out(path, bed_file):
@@ -83,7 +86,7 @@ def _run_until(out, samples: int, sig, timeout: float = 300.0):
     return proc.returncode, err
 
 
-def test_killed_and_interrupted_runs_resume_to_the_uninterrupted_rows(tmp_path, bed_file):
+def test_killed_and_interrupted_runs_resume_to_the_uninterrupted_rows(tmp_path, bed_file, capsys):
     ref = _seeded_out(tmp_path / "ref", bed_file)
     assert main(ARGS + ["--out", str(ref)]) == 0
     ref_summary = json.loads((ref / "summary.json").read_text())
@@ -98,9 +101,24 @@ def test_killed_and_interrupted_runs_resume_to_the_uninterrupted_rows(tmp_path, 
     assert lost_at_most_one >= k1  # the checkpoint of every sample up to the kill is there
 
     k2 = rng.randint(lost_at_most_one + 1, n - 2)
-    rc, err = _run_until(out, k2, signal.SIGINT)
-    assert rc == 130 and "interrupted" in err
-    assert _done(out) >= k2  # saved on the way out
+    stop = threading.Event()
+
+    def interrupt_at_k2():
+        while not stop.is_set():
+            if _done(out) >= k2:
+                _thread.interrupt_main()
+                return
+            time.sleep(0.01)
+
+    watcher = threading.Thread(target=interrupt_at_k2, daemon=True)
+    watcher.start()
+    try:
+        rc = main(ARGS + ["--out", str(out)])
+    finally:
+        stop.set()
+        watcher.join()
+    assert rc == 130 and "interrupted" in capsys.readouterr().err
+    assert k2 <= _done(out) < n  # saved on the way out, not finished
 
     assert main(ARGS + ["--out", str(out)]) == 0
     assert _rows(out) == _rows(ref)
