@@ -11,6 +11,7 @@ a valid curve file, ...) and parametrize a test over it calling :func:`check_bad
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -20,6 +21,7 @@ import pytest
 
 from jaxregolith._data import data_dir
 from jaxregolith.cli import main
+from jaxregolith.scenes.scales import scale_materials
 
 GOOD = data_dir() / "ground_tests" / "jlu6_medium_alpha30_earth.csv"
 
@@ -79,6 +81,9 @@ def inputs(tmp_path):
                      if not ln.startswith(("# friction_angle_deg", "# cohesion_Pa", "# density")))
     (d / "bare.csv").write_text(bare + "\n")
     (d / "folder").mkdir()
+    bad = scale_materials("tiny").to_dict()
+    bad["particle_particle"]["restitution"] = 1.5
+    (d / "bad_materials.json").write_text(json.dumps(bad))
     return {"d": str(d), "good": str(d / "good.csv")}
 
 
@@ -295,6 +300,24 @@ DEM_EXCAVATE = [
     ([*_EXC, "--out", "{good}/sub"], "is a file, so the folder cannot be made there"),
     ([*_EXC, "--out", "/proc/self/jaxregolith_out"], "cannot"),
     ([*_EXC, "--out", "{d}/o", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    ([*_EXC, "--materials", "{d}/none.toml", "--out", "{d}/o"], "materials file {d}/none.toml does not exist"),
+    ([*_EXC, "--materials", "{d}/folder", "--out", "{d}/o"], "is a directory, not a file"),
+    ([*_EXC, "--materials", "{good}", "--out", "{d}/o"], "is not valid TOML"),
+    ([*_EXC, "--materials", "{d}/binary.csv", "--out", "{d}/o"], "is not UTF-8 text"),
+    ([*_EXC, "--materials", "{d}/bad_materials.json", "--out", "{d}/o"],
+     "particle_particle.restitution = 1.5 is outside the valid range (0, 1]"),
+    ([*_EXC, "--surface-energy=-0.1", "--out", "{d}/o"], "--surface-energy -0.1 is outside"),
+    ([*_EXC, "--static-friction", "nan", "--out", "{d}/o"], "--static-friction nan: must be a finite"),
+    ([*_EXC, "--rolling-friction", "20", "--out", "{d}/o"], "--rolling-friction 20 is outside the valid range [0, 10]"),
+]
+
+DEM_MATERIALS = [
+    (["--scale", "huge", "--out", "{d}/m.toml"], "argument --scale: invalid choice"),
+    (["--preset", "edem", "--out", "{d}/m.toml"], "argument --preset: invalid choice"),
+    (["--out", "{d}/m.yaml"], "unknown file format '.yaml'"),
+    (["--out", "{d}/folder"], "is a directory; give a file name"),
+    (["--out", "/nonexistent/m.toml"], "the folder /nonexistent does not exist"),
+    ([], "the following arguments are required: --out"),
 ]
 
 DEM_STUDY = [
@@ -324,6 +347,13 @@ _ids = lambda v: " ".join(v) if isinstance(v, list) else None  # noqa: E731
 def test_dem_excavate_rejects(argv, needle, inputs, capsys):
     line = check_bad_input(["dem", "excavate", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
                            prefix="jaxregolith dem excavate: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_MATERIALS, ids=_ids)
+def test_dem_materials_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "materials", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem materials: error:")
     assert needle.format(**inputs) in line
 
 
@@ -365,5 +395,5 @@ def test_unknown_commands_and_options(argv, needle, inputs, capsys):
 
 
 def test_the_table_is_big_enough():
-    rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, TOP)
+    rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, DEM_MATERIALS, TOP)
     assert sum(len(r) for r in rows) + 5 + 3 >= 79

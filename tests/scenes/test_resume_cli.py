@@ -124,6 +124,9 @@ def test_killed_and_interrupted_runs_resume_to_the_uninterrupted_rows(tmp_path, 
     assert _rows(out) == _rows(ref)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] and summary["sessions"] == 3
+    from jaxregolith.scenes.scales import scale_materials
+
+    assert summary["materials"] == scale_materials("tiny").to_dict()  # the full parameter set
     assert summary["steps"] == ref_summary["steps"]
     # every session's time is counted: at least the two killed sessions' stepping
     assert summary["total_wall_s"] >= summary["wall_s"] > 0

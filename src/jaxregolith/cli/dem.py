@@ -3,6 +3,7 @@
 * ``jaxregolith dem validate [--json PATH] [--case NAME ...]`` runs the analytic validation
   cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
 * ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
+* ``jaxregolith dem materials``: :mod:`.dem_materials`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import json
 import time
 
-from jaxregolith.cli import dem_excavate
+from jaxregolith.cli import dem_excavate, dem_materials
 from jaxregolith.cli._common import check_output_file
 from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
@@ -59,6 +60,7 @@ def register(subparsers) -> None:
     val.set_defaults(func=_validate)
 
     dem_excavate.register(dem_sub)
+    dem_materials.register(dem_sub)
 
 
 def _runners():

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from jaxregolith.cli._common import check_output_dir, option_names
+from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
 from jaxregolith.scenes.study import run_study
@@ -61,6 +62,7 @@ def register(dem_subparsers) -> None:
                    help="save a checkpoint every this many 1-degree samples (default 5; also "
                         "every 30 s, on Ctrl-C and on SIGTERM)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_materials_options(p)
     p.set_defaults(func=_excavate)
 
     s = dem_subparsers.add_parser(
@@ -91,6 +93,7 @@ def register(dem_subparsers) -> None:
                         "(default 1; N = the number of cores runs about N cases in the time "
                         "of one, as XLA's threads do little for scenes of this size)")
     s.add_argument("--no-progress", action="store_true")
+    add_materials_options(s)
     s.set_defaults(func=_study)
 
 
@@ -133,13 +136,14 @@ def _excavate(args) -> int:
     margin = _margin_arg(args)
     if args.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every {args.checkpoint_every}: must be >= 1 sample")
+    materials = materials_from_args(args, args.scale)
     with option_names(_SCENE_OPTIONS):  # every input checked before anything is written
         make_scene(args.entry_angle, args.bulk_density, args.gravity, args.scale,
-                   method=args.method, cull_margin_d=margin, seed=args.seed)
+                   method=args.method, cull_margin_d=margin, seed=args.seed, materials=materials)
     summary = run_one(args.entry_angle, args.bulk_density, args.gravity, args.scale, out,
                       method=args.method, cull_margin_d=margin, seed=args.seed,
                       progress=not args.no_progress,
-                      checkpoint_every_samples=args.checkpoint_every)
+                      checkpoint_every_samples=args.checkpoint_every, materials=materials)
     print(f"peak torque {summary['peak_torque_Nm']:.4g} N m, sampled mass "
           f"{1e3 * summary['sampled_mass_kg']:.4g} g, {summary['particles']} particles "
           f"({summary['simulated_particles']} simulated), {summary['steps']} steps, "
@@ -155,6 +159,7 @@ def _study(args) -> int:
     if args.jobs < 1:
         raise InputError(f"--jobs {args.jobs}: must be >= 1 worker process")
     margin = _margin_arg(args)
+    materials = materials_from_args(args, args.scale)
     for a in angles:  # every case's inputs checked before anything is written
         if not 2.0 <= a <= 90.0:
             raise InputError(f"--digging-angles: {a:g} deg is outside [2, 90] deg (the total "
@@ -164,9 +169,9 @@ def _study(args) -> int:
                 with option_names(_STUDY_OPTIONS):
                     make_scene(a / 2.0, rho, g, args.scale, method=args.method,
                                cull_margin_d=margin, seed=args.seed,
-                               bed_entry_angle_deg=max(angles) / 2.0)
+                               bed_entry_angle_deg=max(angles) / 2.0, materials=materials)
     rows = run_study(out, angles, dens, gravities, scale=args.scale, method=args.method,
                      cull_margin_d=margin, seed=args.seed,
-                     progress=not args.no_progress, jobs=args.jobs)
+                     progress=not args.no_progress, jobs=args.jobs, materials=materials)
     print(f"{len(rows)} cases -> {Path(args.out) / 'results.csv'}")
     return 0

@@ -36,26 +36,21 @@ itself in :mod:`.dig`, and one case with all its output files in :mod:`.workflow
 ``benchmarks/excavation_culling.py`` measures the speed-up and the torque error of the margin
 against the full simulation; :data:`DEFAULT_CULL_MARGIN_D` is chosen from it (docs/culling.md).
 
-**Scales** (:func:`make_scene`):
+**Scales** (:func:`make_scene`; the particle sizes, materials, time step and skin of each
+scale are :mod:`jaxregolith.scenes.scales`'s):
 
-* ``"paper"``: the paper's bed, 300 (x) x 100 (y) x 75 mm, mean diameter 3 mm, Table 5's
-  moduli and surface energy, dt = 20 % of the Rayleigh time. ~84,000 particles: a GPU run.
-* ``"cpu"``: the CPU default, one sweep in minutes on a 2-core CPU. Coarse-grained twice
-  (mean diameter 6 mm: the tool's 40 mm width is 6.7 particles), surface energy scaled with the
-  particle size (Gamma x 2) so the bulk cohesion, which scales as Gamma/R, is kept; shear
-  modulus / 4 (overlaps stay below 1 % of the radius under the bed's own weight and the tool's
-  loads, and the time step doubles); dt = 30 % of the Rayleigh time (EDEM's usual 20-30 %;
-  the engine accepts up to 40 %); neighbour skin half the largest radius (rebuilds, triggered by
-  the fastest particle, cost more than the extra pairs); the bed no larger than the
-  shovel needs: length ``2 L sin(alpha) + 2 m``, width ``w + 2 m``, depth ``d_max + m`` with
-  ``m = max(d_max, 4 d)`` (the failure zone reaches about one cut depth beyond the tool;
-  at least four particles of undisturbed soil on every side), capped at the paper's bed. The
-  shovel speed stays 10 deg/s: the inertial number at the cut,
-  ``I = (v/d_max) d / sqrt(P/rho_p)`` with ``P = rho_b g d_max/2``, is 0.05 (Earth) and 0.12
-  (Moon) for the 50 deg case at this size -- already in the dense-flow range because of the
-  coarse graining, so the speed is not raised (``scene_report`` prints the numbers).
-* ``"tiny"``: about a thousand particles (mean diameter 5 mm), a shallow cut and a fast shovel
-  (60 deg/s): for the tests only, not for physics.
+* ``"paper"``: the paper's bed, 300 (x) x 100 (y) x 75 mm of 3 mm spheres, ~84,000 particles:
+  a GPU run.
+* ``"cpu"``: the CPU default, one sweep in minutes on a 2-core CPU, coarse-grained twice (the
+  tool's 40 mm width is 6.7 particles), in a bed no larger than the shovel needs: length
+  ``2 L sin(alpha) + 2 m``, width ``w + 2 m``, depth ``d_max + m`` with ``m = max(d_max, 4 d)``
+  (the failure zone reaches about one cut depth beyond the tool; at least four particles of
+  undisturbed soil on every side), capped at the paper's bed. The shovel speed stays 10 deg/s:
+  the inertial number at the cut, ``I = (v/d_max) d / sqrt(P/rho_p)`` with
+  ``P = rho_b g d_max/2``, is 0.05 (Earth) and 0.12 (Moon) for the 50 deg case at this size --
+  already in the dense-flow range because of the coarse graining (``scene_report`` prints it).
+* ``"tiny"``: about a thousand particles, a shallow cut and a fast shovel (60 deg/s): for the
+  tests only, not for physics.
 """
 
 from __future__ import annotations
@@ -69,11 +64,12 @@ import jax.numpy as jnp
 
 from jaxregolith._validate import check_range
 from jaxregolith.dem.config import rayleigh_time
-from jaxregolith.dem.materials import table5_params
 from jaxregolith.errors import InputError
 from jaxregolith.excavation import kinematics
+from jaxregolith.io.materials import Materials
 from jaxregolith.params import read_table, resolve_gravity
 from jaxregolith.scenes import bed as _bed
+from jaxregolith.scenes.scales import SCALES, get_scale, scale_materials
 from jaxregolith.scenes.shovel import paper_dimensions
 
 __all__ = [
@@ -87,7 +83,6 @@ __all__ = [
     "scene_report",
 ]
 
-SCALES = ("cpu", "paper", "tiny")
 
 #: Default culling margin in mean particle diameters, chosen from
 #: ``benchmarks/excavation_culling.py --scale cpu`` (entry 25 deg, 1524 kg/m^3, Earth; README):
@@ -102,10 +97,6 @@ POUR_DT_FRACTION = 0.25
 #: grazes surface peaks on the way; the torque is recorded from theta = -alpha on).
 APPROACH_SPEEDUP = 5.0
 
-_PAPER_RADIUS = 1.5e-3
-_PAPER_G = 1.35e7
-_PAPER_GAMMA = 0.1
-
 
 @dataclass(frozen=True)
 class ExcavationScene:
@@ -116,14 +107,15 @@ class ExcavationScene:
       gravity: gravitational acceleration [m/s^2] (pointing -z).
       scale: ``"cpu"``, ``"paper"`` or ``"tiny"``.
       bed: :class:`jaxregolith.scenes.bed.BedSpec` of the bed.
-      shear_modulus: particle shear modulus [Pa]. surface_energy: JKR surface energy [J/m^2]
-        (particle--particle and particle--tool). tool_shear_modulus [Pa].
+      materials: every material parameter (:class:`jaxregolith.io.materials.Materials`; the
+        particles' density is the pour's, see :mod:`.bed_cache`); default: Table 5 at the
+        scene's scale (:func:`jaxregolith.scenes.scales.scale_materials`).
       angular_speed: omega [rad/s]. dt_fraction: dt over the smallest particle's Rayleigh time.
       cull_margin: culling margin [m] (None: every particle mobile, none dropped).
       sample_deg: rotation interval [deg] over which torque and force are averaged.
       relax_time: time [s] the bed relaxes under the scene's gravity and density before entry.
       rolling, cohesion: contact laws (engine ``Features``). Rolling friction is the EPSD
-        spring-dashpot (``rolling_damping`` = its viscous ratio, not given by the paper): with
+        spring-dashpot (its viscous ratio is in the materials, not given by the paper): with
         the constant-torque model (EDEM's standard, ``"cdt"``) a poured bed kept creeping
         (mean speed 3 mm/s after 0.6 s, the packing still rising), with EPSD it came to rest
         (0.6 mm/s after 0.4 s) -- the behaviour docs/dem-contact-laws.md warns of.
@@ -145,16 +137,13 @@ class ExcavationScene:
     gravity: float
     scale: str
     bed: _bed.BedSpec
-    shear_modulus: float
-    surface_energy: float
-    tool_shear_modulus: float = 1e8
+    materials: Materials
     angular_speed: float = math.radians(10.0)
     dt_fraction: float = 0.2
     cull_margin: float | None = None
     sample_deg: float = 1.0
     relax_time: float = 0.05
     rolling: str = "epsd"
-    rolling_damping: float = 0.3
     cohesion: str = "jkr"
     settle_gravity: float = 9.8
     push_height: float = 0.05
@@ -169,12 +158,18 @@ class ExcavationScene:
     def bed_key(self) -> str:
         """Short hash of what the bed depends on (names cached beds)."""
         b = replace(self.bed, bulk_density=0.0) if self.bed.method == "paper" else self.bed
-        txt = repr((b, self.shear_modulus, self.surface_energy, self.settle_gravity,
-                    self.rolling, self.rolling_damping, self.cohesion, POUR_DT_FRACTION))
+        txt = repr((b, self.materials, self.settle_gravity, self.rolling, self.cohesion,
+                    POUR_DT_FRACTION))
         return hashlib.sha1(txt.encode()).hexdigest()[:12]
+
+    @property
+    def surface_energy(self) -> float:
+        """The particle--particle JKR surface energy [J/m^2]."""
+        return self.materials.particle_particle.surface_energy_J_m2
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        d["materials"] = self.materials.to_dict()
         d["entry_angle_deg"] = math.degrees(self.entry_angle)
         d["angular_speed_deg_s"] = math.degrees(self.angular_speed)
         return d
@@ -202,13 +197,14 @@ def _bed_size(entry_angle, d_mean):
 def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str = "cpu", *,
                method: str = "paper", particle_density: float | None = None,
                cull_margin_d: float | None = DEFAULT_CULL_MARGIN_D, bed_entry_angle_deg=None,
-               seed: int = 0, **overrides) -> ExcavationScene:
+               seed: int = 0, materials: Materials | None = None,
+               **overrides) -> ExcavationScene:
     """The scene at one of :data:`SCALES` (module docstring), with the culling margin in mean
     particle diameters (None: no culling). ``bed_entry_angle_deg`` sizes the bed for another
-    (larger) entry angle, so that one bed serves a whole study. ``overrides``: any
-    :class:`ExcavationScene` field."""
-    if scale not in SCALES:
-        raise InputError(f"scale = {scale!r} is not a scale; choose one of {', '.join(SCALES)}")
+    (larger) entry angle, so that one bed serves a whole study. ``materials``: default Table 5
+    at the scale (:func:`~jaxregolith.scenes.scales.scale_materials`; a materials file's values
+    are used as they are, at any scale). ``overrides``: any :class:`ExcavationScene` field."""
+    sc = get_scale(scale)
     check_range("entry_angle", entry_angle_deg, 1.0, 45.0, unit="deg",
                 hint="the paper's digging angles 30/50/70 deg are entry angles 15/25/35 deg")
     if bed_entry_angle_deg is not None:
@@ -220,24 +216,19 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
                 hint="a bed needs gravity to rest on its floor")
     alpha = math.radians(entry_angle_deg)
     alpha_bed = math.radians(bed_entry_angle_deg) if bed_entry_angle_deg else alpha
+    r_mean = sc.radius_mean
+    kw = {"dt_fraction": sc.dt_fraction, "skin_r": sc.skin_r}
     if scale == "paper":
-        r_mean, shear, gamma, dtf = _PAPER_RADIUS, _PAPER_G, _PAPER_GAMMA, 0.2
         length, width, height = PAPER_BED
-        kw = {}
     elif scale == "cpu":
-        k = 2.0
-        r_mean, shear, gamma, dtf = k * _PAPER_RADIUS, _PAPER_G / 4.0, k * _PAPER_GAMMA, 0.3
         length, width, height = _bed_size(alpha_bed, 2 * r_mean)
-        kw = {"skin_r": 0.5}
-    else:  # tiny: a test bed (coarse-grained 5/3, thin layers, fast shovel)
-        k = 5.0 / 3.0
-        r_mean, shear, gamma, dtf = k * _PAPER_RADIUS, _PAPER_G / 4.0, k * _PAPER_GAMMA, 0.25
+    else:  # tiny: a test bed (thin layers, fast shovel)
         d = 2 * r_mean
         tool = paper_dimensions()
         length = 2 * tool.radius * math.sin(alpha_bed) + 4 * d
         width, height = tool.width + 4 * d, _d_max(alpha_bed) + 3 * d
-        kw = {"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
-              "skin_r": 0.5, "wall_list_margin_d": None}  # the lists would hold most particles
+        kw.update({"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
+                   "wall_list_margin_d": None})  # the lists would hold most particles
     if method == "compaction" and particle_density is None:
         particle_density = _table6_particle_density(bulk_density)
     spec = _bed.BedSpec(length=length, width=width, height=height, radius_mean=r_mean,
@@ -246,8 +237,9 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
     margin = None if cull_margin_d is None else float(cull_margin_d) * 2.0 * r_mean
     kw.update(overrides)
     scene = ExcavationScene(entry_angle=alpha, bulk_density=float(bulk_density), gravity=g,
-                            scale=scale, bed=spec, shear_modulus=shear, surface_energy=gamma,
-                            dt_fraction=dtf, cull_margin=margin, **kw)
+                            scale=scale, bed=spec,
+                            materials=materials or scale_materials(scale),
+                            cull_margin=margin, **kw)
     _check_fits(scene)
     return scene
 
@@ -274,20 +266,12 @@ def _check_fits(scene: ExcavationScene) -> None:
 
 def scene_params(scene: ExcavationScene, particle_density: float, gravity: float | None = None,
                  dtype=None):
-    """Engine parameters: Table 5 (our SI reading) with the scene's moduli and surface energy."""
+    """Engine parameters: the scene's materials at ``particle_density`` [kg/m^3] and its gravity
+    (or ``gravity`` [m/s^2], pointing -z)."""
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
-    p = table5_params(2900.0, gravity="earth")
     g = scene.gravity if gravity is None else gravity
-    tool = p.walls["tool"]
-    tool = replace(tool, elastic=replace(tool.elastic, shear_modulus=scene.tool_shear_modulus),
-                   interaction=replace(tool.interaction, surface_energy=scene.surface_energy,
-                                       rolling_damping=scene.rolling_damping))
-    p = replace(p, particle=replace(p.particle, shear_modulus=scene.shear_modulus),
-                density=float(particle_density),
-                pp=replace(p.pp, surface_energy=scene.surface_energy,
-                           rolling_damping=scene.rolling_damping),
-                walls={"floor": tool, "tool": tool}, gravity=(0.0, 0.0, -float(g)))
-    return p.astype(dtype).validate()
+    return scene.materials.to_params(density=particle_density, gravity=(0.0, 0.0, -float(g)),
+                                     dtype=dtype).validate()
 
 
 def scene_report(scene: ExcavationScene, particle_density: float | None = None) -> dict:
@@ -301,7 +285,9 @@ def scene_report(scene: ExcavationScene, particle_density: float | None = None) 
     v = float(kinematics.tip_speed(scene.angular_speed, tool.radius))
     p_mid = scene.bulk_density * scene.gravity * d_max / 2
     inertial = (v / d_max) * d / math.sqrt(p_mid / rho_p)
-    t_r = float(rayleigh_time(scene.bed.radius_min, rho_p, scene.shear_modulus, 0.39))
+    solid = scene.materials.particle
+    t_r = float(rayleigh_time(scene.bed.radius_min, rho_p, solid.shear_modulus_Pa,
+                              solid.poisson_ratio))
     dt = scene.dt_fraction * t_r
     sweep = 2 * a / scene.angular_speed
     vol_bed = scene.bed.length * scene.bed.width * scene.bed.height

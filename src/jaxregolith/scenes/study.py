@@ -76,7 +76,7 @@ def cpu_sets(jobs: int) -> list[set[int]]:
 def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0, 1524.0, 1787.0),
               gravities=("earth", "moon"), *, scale="cpu", method="paper",
               cull_margin_d: float | None = DEFAULT_CULL_MARGIN_D,
-              seed=0, progress=True, jobs=1, runner=None):
+              seed=0, progress=True, jobs=1, runner=None, materials=None):
     """Run every case; write ``results.csv``, ``results.json`` and ``study.png`` in ``out``.
 
     ``jobs`` > 1 runs the cases in that many worker processes (at most one per CPU), each
@@ -84,7 +84,8 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
     ``if __name__ == "__main__":`` guard); the files written are those of ``jobs=1``, though not
     bit for bit (a DEM sweep is chaotic, and float rounding differs between processes).
     ``runner``: a module-level function with :func:`jaxregolith.scenes.workflow.run_one`'s
-    signature that runs one case (default ``run_one``).
+    signature that runs one case (default ``run_one``). ``materials``: every case's
+    :class:`~jaxregolith.io.materials.Materials` (default: Table 5 at the scale).
     """
     out = Path(out)
     for a in digging_angles_deg:
@@ -108,6 +109,7 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
 
     def case_args(g, a, rho, case, prog):
         kw = dict(method=method, cull_margin_d=margin, seed=seed, progress=prog,
+                  materials=materials,
                   bed_entry_angle_deg=bed_alpha, bed_cache=out / "beds",
                   command=(f"jaxregolith dem study --scale {scale} --method "
                            f"{method} (case {a:g} deg, {rho:g} kg/m3, {g})"),
@@ -116,7 +118,8 @@ def run_study(out, digging_angles_deg=(30.0, 50.0, 70.0), bulk_densities=(1314.0
 
     def bed_scene(g, a, rho):  # the scene run_one makes for this case (it names the bed)
         return make_scene(a / 2.0, rho, g, scale, method=method, seed=seed,
-                          cull_margin_d=margin, bed_entry_angle_deg=bed_alpha)
+                          cull_margin_d=margin, bed_entry_angle_deg=bed_alpha,
+                          materials=materials)
 
     summaries = {case: done(case) for *_, case in cases}
     pending = [c for c in cases if summaries[c[3]] is None]

@@ -78,19 +78,21 @@ def check_out_dir(out) -> Path:
 def run_one(entry_angle_deg, bulk_density, gravity, scale, out, *, method="paper",
             cull_margin_d: float | None = ex.DEFAULT_CULL_MARGIN_D, seed=0, progress=True,
             bed_entry_angle_deg=None, command=None, bed_cache=None, snapshots=True,
-            checkpoint_every_samples: int = 5) -> dict:
+            checkpoint_every_samples: int = 5, materials=None) -> dict:
     """Run one sweep and write every output into ``out``; returns the summary dict.
 
     ``cull_margin_d``: culling margin in mean diameters (default
     :data:`~.excavation.DEFAULT_CULL_MARGIN_D`, as :func:`~.excavation.make_scene`; None:
     every particle simulated). ``bed_cache``: folder of cached beds (default
-    ``out/checkpoint``). Inputs are checked before ``out`` is created.
+    ``out/checkpoint``). ``materials``: a :class:`~jaxregolith.io.materials.Materials`
+    (default: Table 5 at the scale). Inputs are checked before ``out`` is created.
     """
     t_all = time.perf_counter()
     out = check_out_dir(out)
     git_commit()  # the commit this process's code came from, before the checkout can move
     scene = ex.make_scene(entry_angle_deg, bulk_density, gravity, scale, method=method, seed=seed,
-                          bed_entry_angle_deg=bed_entry_angle_deg, cull_margin_d=cull_margin_d)
+                          bed_entry_angle_deg=bed_entry_angle_deg, cull_margin_d=cull_margin_d,
+                          materials=materials)
     out.mkdir(parents=True, exist_ok=True)
     ckpt = out / "checkpoint"
     bed = prepare_bed(scene, cache_dir=bed_cache or ckpt, progress=progress)
@@ -148,8 +150,11 @@ def write_outputs(out, scene, bed, res: SweepResult, command=None) -> dict:
             "particles": str(res.particles), "particle_density_kg_m3": f"{bed.particle_density:.6g}",
             "solid_fraction": f"{bed.solid_fraction:.6g}",
             "mean_diameter_m": f"{2 * scene.bed.radius_mean:g}",
-            "shear_modulus_Pa": f"{scene.shear_modulus:g}",
-            "surface_energy_J_m2": f"{scene.surface_energy:g}", "rolling": scene.rolling,
+            "shear_modulus_Pa": f"{scene.materials.particle.shear_modulus_Pa:g}",
+            "surface_energy_J_m2": f"{scene.surface_energy:g}",
+            "static_friction": f"{scene.materials.particle_particle.static_friction:g}",
+            "rolling_friction": f"{scene.materials.particle_particle.rolling_friction:g}",
+            "materials": scene.materials.name or "(a materials file)", "rolling": scene.rolling,
             "cull_margin_m": str(scene.cull_margin), "complete": str(res.info["complete"]),
             "torque_sign": "positive opposes the rotation (drive torque)",
             "sampling": f"mean over {scene.sample_deg:g} deg intervals"}
@@ -173,6 +178,7 @@ def write_outputs(out, scene, bed, res: SweepResult, command=None) -> dict:
     summary = res.summary()
     summary.update({"command": cmd, "jaxregolith_version": __version__,
                     "git_commit": git_commit(),
+                    "materials": scene.materials.to_dict(),
                     "scene": scene.to_dict(), "bed": bed.summary(),
                     "scale_report": ex.scene_report(scene, bed.particle_density)})
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
