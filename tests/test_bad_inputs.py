@@ -320,6 +320,25 @@ DEM_MATERIALS = [
     ([], "the following arguments are required: --out"),
 ]
 
+DEM_SHEAR = [
+    (["--out", "{d}/s"], "one of the arguments --bulk-density --state is required"),
+    (["--state", "soggy", "--out", "{d}/s"], "argument --state: invalid choice: 'soggy'"),
+    (["--bulk-density", "1350", "--state", "loose", "--out", "{d}/s"], "not allowed with argument"),
+    (["--bulk-density", "90", "--out", "{d}/s"], "--bulk-density 90 is outside the valid range [500, 3000]"),
+    (["--bulk-density", "nan", "--out", "{d}/s"], "--bulk-density nan is outside"),
+    (["--state", "loose", "--normal-stress=-100,500", "--out", "{d}/s"], "--normal-stress -100 is outside"),
+    (["--state", "loose", "--normal-stress", "100,inf", "--out", "{d}/s"], "--normal-stress inf is outside"),
+    (["--state", "loose", "--normal-stress", "500", "--out", "{d}/s"], "give at least two different"),
+    (["--state", "loose", "--normal-stress", "5e2,abc", "--out", "{d}/s"], "must be a comma-separated list"),
+    (["--state", "loose", "--normal-stress", "100,200", "--lab-range", "--out", "{d}/s"], "not allowed with argument"),
+    (["--state", "loose", "--box-width", "6", "--out", "{d}/s"], "--box-width 6 is outside the valid range [10, 100]"),
+    (["--state", "loose", "--inertial-number", "0", "--out", "{d}/s"], "--inertial-number 0 is outside"),
+    (["--state", "loose", "--travel", "0.5", "--out", "{d}/s"], "--travel 0.5 is outside"),
+    (["--state", "loose", "--replicates", "0", "--out", "{d}/s"], "--replicates 0: must be >= 1"),
+    (["--state", "loose", "--out", "{good}"], "exists and is not a directory"),
+    (["--state", "loose", "--surface-energy=-1", "--out", "{d}/s"], "--surface-energy -1 is outside"),
+]
+
 DEM_STUDY = [
     (["--digging-angles", "100", "--out", "{d}/s"], "--digging-angles: 100 deg is outside [2, 90]"),
     (["--digging-angles", "50,abc", "--out", "{d}/s"], "must be a comma-separated list of numbers"),
@@ -354,6 +373,13 @@ def test_dem_excavate_rejects(argv, needle, inputs, capsys):
 def test_dem_materials_rejects(argv, needle, inputs, capsys):
     line = check_bad_input(["dem", "materials", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
                            prefix="jaxregolith dem materials: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_SHEAR, ids=_ids)
+def test_dem_shear_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "shear", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem shear: error:")
     assert needle.format(**inputs) in line
 
 
@@ -395,5 +421,6 @@ def test_unknown_commands_and_options(argv, needle, inputs, capsys):
 
 
 def test_the_table_is_big_enough():
-    rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, DEM_MATERIALS, TOP)
+    rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, DEM_MATERIALS,
+            DEM_SHEAR, TOP)
     assert sum(len(r) for r in rows) + 5 + 3 >= 79

@@ -4,6 +4,7 @@
   cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
 * ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
 * ``jaxregolith dem materials``: :mod:`.dem_materials`.
+* ``jaxregolith dem shear``: :mod:`.dem_lab`.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import json
 import time
 
-from jaxregolith.cli import dem_excavate, dem_materials
+from jaxregolith.cli import dem_excavate, dem_lab, dem_materials
 from jaxregolith.cli._common import check_output_file
 from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
@@ -61,6 +62,7 @@ def register(subparsers) -> None:
 
     dem_excavate.register(dem_sub)
     dem_materials.register(dem_sub)
+    dem_lab.register(dem_sub)
 
 
 def _runners():

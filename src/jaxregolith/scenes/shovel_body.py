@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxregolith.dem.boundaries import WallContact, minimum_image
+from jaxregolith.dem.plates import first_of_shared
 from jaxregolith.scenes import shovel as _sh
 
 __all__ = ["ShovelBody"]
@@ -108,21 +109,5 @@ class ShovelBody:
             point=point,
             velocity=vel,
             angular_velocity=jnp.broadcast_to(omega[:, None, :], normal.shape),
-            valid=_first_of_shared(cp, 1e-9 * sh.radius),
+            valid=first_of_shared(cp, 1e-9 * sh.radius),
         )
-
-
-def _first_of_shared(cp, tol):
-    """[N, P] bool: False for a slot whose closest point coincides with an earlier slot's.
-
-    Where two plates meet (the cutting plate and a side plate along their common edge, the
-    pushing plate and a side plate, the corners) a sphere beyond the edge has the same closest
-    point on both; counting both would double the contact force. The first plate in
-    :data:`jaxregolith.scenes.shovel.PLATE_NAMES` order keeps the contact.
-    """
-    p = cp.shape[1]
-    cols = [jnp.ones(cp.shape[:1], bool)]
-    for k in range(1, p):
-        d2 = jnp.sum((cp[:, :k, :] - cp[:, k:k + 1, :]) ** 2, axis=-1)  # [N, k]
-        cols.append(~jnp.any(d2 <= tol * tol, axis=1))
-    return jnp.stack(cols, axis=1)

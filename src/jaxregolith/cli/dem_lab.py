@@ -1,0 +1,116 @@
+"""``jaxregolith dem shear``: the virtual laboratory's direct shear test (Table 3).
+
+The work is :func:`jaxregolith.scenes.shear.run_shear` and the files
+:func:`jaxregolith.scenes.shear_files.write_shear_outputs`; this module is argparse, the console
+lines and the exit codes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from jaxregolith.cli._common import check_output_dir, option_names
+from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
+from jaxregolith.errors import InputError
+from jaxregolith.params import read_table
+from jaxregolith.scenes.scales import SCALES
+from jaxregolith.scenes.shear import EXCAVATION_STRESSES_PA, LAB_STRESSES_PA, ShearSpec, run_shear
+from jaxregolith.scenes.shear_files import write_shear_outputs
+
+__all__ = ["register"]
+
+_STATES = ("loose", "medium", "dense")
+
+
+def register(dem_subparsers) -> None:
+    p = dem_subparsers.add_parser(
+        "shear",
+        help="virtual direct shear test (ASTM D3080 split box): c and phi of the DEM soil",
+        description=(
+            "Shear the DEM soil in a split box as a laboratory does (Table 3): a specimen "
+            "poured to the bulk density, consolidated by a servo-controlled platen at each "
+            "normal stress, sheared at a quasi-static speed; writes shear.csv, envelope.csv, "
+            "shear.png (with Table 3 beside) and summary.json with the Mohr-Coulomb cohesion "
+            "and friction angle of the peak and residual shear stress. The default normal "
+            "stresses are the excavation's (0.1-1.5 kPa); --lab-range uses 25-200 kPa. Run "
+            "again to resume: finished runs are kept."
+        ),
+    )
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--bulk-density", type=float, metavar="KG_M3",
+                   help="the specimen's bulk density in kg/m^3 (Table 2: 1290, 1350, 1430)")
+    g.add_argument("--state", choices=_STATES,
+                   help="a JLU-6 state of Table 2 (its bulk density: loose 1290, medium 1350, "
+                        "dense 1430 kg/m^3)")
+    s = p.add_mutually_exclusive_group()
+    s.add_argument("--normal-stress", metavar="PA,PA,...",
+                   help="normal stresses in Pa (default: "
+                        + ",".join(f"{v:g}" for v in EXCAVATION_STRESSES_PA) + ", the excavation's)")
+    s.add_argument("--lab-range", action="store_true",
+                   help="the laboratory's normal stresses, "
+                        + ",".join(f"{v:g}" for v in LAB_STRESSES_PA) + " Pa")
+    p.add_argument("--scale", default="cpu", choices=tuple(SCALES),
+                   help="particle scale: cpu (6 mm, default), paper (3 mm), tiny (tests)")
+    p.add_argument("--box-width", type=float, default=10.0, metavar="D_MAX",
+                   help="box width in largest particle diameters (default 10, ASTM's minimum)")
+    p.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
+                   help="the shear's inertial number, which sets the speed (default 1e-3)")
+    p.add_argument("--travel", type=float, default=0.15, metavar="FRACTION",
+                   help="shear displacement over the box width (default 0.15)")
+    p.add_argument("--replicates", type=int, default=1, metavar="N",
+                   help="pours from N seeds (--seed, --seed + 1, ...); every scalar is also "
+                        "given as *_mean and *_std (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_materials_options(p)
+    p.set_defaults(func=_shear)
+
+
+def _stresses(args) -> tuple:
+    if args.lab_range:
+        return LAB_STRESSES_PA
+    if args.normal_stress is None:
+        return EXCAVATION_STRESSES_PA
+    try:
+        vals = tuple(float(v) for v in args.normal_stress.split(",") if v.strip())
+    except ValueError:
+        raise InputError(f"--normal-stress {args.normal_stress!r}: must be a comma-separated "
+                         "list of numbers in Pa") from None
+    return vals
+
+
+_OPTIONS = {"normal_stress": "--normal-stress {value:g}", "bulk_density": "--bulk-density {value:g}",
+            "box_width_d": "--box-width {value:g}", "inertial_number": "--inertial-number {value:g}",
+            "travel_fraction": "--travel {value:g}"}
+
+
+def _shear(args) -> int:
+    t0 = time.perf_counter()
+    out = check_output_dir(args.out)
+    if args.state is not None:
+        rows = {r["state"]: float(r["bulk_density_kg_m3"]) for r in read_table("table2_bulk_density")}
+        density = rows[args.state]
+    else:
+        density = args.bulk_density
+    if not (isinstance(args.replicates, int) and args.replicates >= 1):
+        raise InputError(f"--replicates {args.replicates}: must be >= 1")
+    materials = materials_from_args(args, args.scale)
+    spec = ShearSpec(scale=args.scale, bulk_density=density, normal_stresses=_stresses(args),
+                     width_d=args.box_width, inertial_number=args.inertial_number,
+                     travel_fraction=args.travel, materials=materials, seed=args.seed)
+    with option_names(_OPTIONS):
+        spec.validate()
+    result = run_shear(spec, out, replicates=args.replicates, progress=not args.no_progress)
+    summary = write_shear_outputs(out, result, wall_s=time.perf_counter() - t0)
+    c, se_c = summary["cohesion_Pa"], summary["cohesion_se_Pa"]
+    phi, se_phi = summary["friction_angle_deg"], summary["friction_angle_se_deg"]
+    print(f"peak: c = {c:.0f} +- {se_c:.0f} Pa, phi = {phi:.1f} +- {se_phi:.1f} deg "
+          f"(R^2 {summary['r2']:.3f}); residual: c = {summary['residual_cohesion_Pa']:.0f} Pa, "
+          f"phi = {summary['residual_friction_angle_deg']:.1f} deg; "
+          f"{summary['particles']} particles, {summary['steps']} steps, "
+          f"{summary['wall_s']:.0f} s -> {out}")
+    if math.isnan(se_c):
+        print("  (two normal stresses: the line is exact, its standard errors are undefined)")
+    return 0

@@ -1,0 +1,158 @@
+"""The virtual direct shear test on a tiny specimen, and its Mohr--Coulomb fit.
+
+One tiny test (two normal stresses, a short travel, a fast shear: I = 3e-3) is run per module
+and its runs are checked for what the test claims: the servo holds the normal stress, the shear
+force the upper box and the platen exert equals what the contacts carry across the shear plane,
+the records are what the files say, and a rerun resumes without recomputing.
+"""
+
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith import dem
+from jaxregolith.cli import main
+from jaxregolith.dem.forces import compute_forces, derived_quantities
+from jaxregolith.scenes import shear
+from jaxregolith.scenes.mohr_coulomb import fit_envelope
+
+SPEC = shear.ShearSpec(scale="tiny", bulk_density=1350.0, normal_stresses=(300.0, 1000.0),
+                       height_d=4.0, travel_fraction=0.05, inertial_number=3e-3)
+
+
+def test_mohr_coulomb_fit_is_exact_on_a_line_and_its_errors_are_the_textbook_ones():
+    sig = np.array([100.0, 300.0, 700.0, 1500.0])
+    c, phi = 230.0, 31.0
+    env = fit_envelope(sig, c + sig * math.tan(math.radians(phi)))
+    assert env.cohesion_Pa == pytest.approx(c, abs=1e-9)
+    assert env.friction_angle_deg == pytest.approx(phi, abs=1e-12)
+    assert env.r2 == pytest.approx(1.0, abs=1e-14) and env.cohesion_se_Pa < 1e-9
+    # with scatter: the standard errors of ordinary least squares, written out independently
+    tau = c + sig * math.tan(math.radians(phi)) + np.array([12.0, -20.0, 7.0, 3.0])
+    env = fit_envelope(sig, tau)
+    xm = sig.mean()
+    sxx = np.sum((sig - xm) ** 2)
+    slope = np.sum((sig - xm) * (tau - tau.mean())) / sxx
+    icpt = tau.mean() - slope * xm
+    s2 = np.sum((tau - icpt - slope * sig) ** 2) / (sig.size - 2)
+    assert env.cohesion_Pa == pytest.approx(icpt, rel=1e-12)
+    assert math.tan(math.radians(env.friction_angle_deg)) == pytest.approx(slope, rel=1e-12)
+    assert env.cohesion_se_Pa == pytest.approx(math.sqrt(s2 * (1 / sig.size + xm**2 / sxx)), rel=1e-10)
+    se_slope = math.sqrt(s2 / sxx)
+    assert env.friction_angle_se_deg == pytest.approx(math.degrees(se_slope / (1 + slope**2)), rel=1e-10)
+    two = fit_envelope([100.0, 200.0], [50.0, 110.0])
+    assert two.dof == 0 and math.isnan(two.cohesion_se_Pa) and two.cohesion_Pa == pytest.approx(-10.0)
+
+
+@pytest.fixture(scope="module")
+def tested(tmp_path_factory):
+    """The tiny test, run once, with the last record's state kept for the force balance."""
+    out = tmp_path_factory.mktemp("shear")
+    kept = {}
+    original = shear.shear_once
+
+    def keep_last(spec, sp, sigma, **kw):
+        def record(k, state, walls, t):
+            kept[sigma] = (k, state, walls, t, int(state.pairs.capacity),
+                           dem.rollout_jit._cache_size())
+        return original(spec, sp, sigma, record_state=record, **kw)
+
+    shear.shear_once = keep_last
+    try:
+        result = shear.run_shear(SPEC, out, replicates=1)
+    finally:
+        shear.shear_once = original
+    return out, result, kept
+
+
+def test_the_servo_holds_the_normal_stress(tested):
+    """Consolidation reaches the target (within 2 % for ten servo intervals), and over the
+    shear the interval-mean normal stress is within 5 % of it on average (measured: 0.6 % at
+    300 Pa, 3.7 % at 1000 Pa; without the integral part of the control 7.5 %). A small
+    specimen sheared fast collapses now and then -- the shear stress drops, and the normal
+    stress with it by up to 30 % for a few intervals until the platen has followed: that is the
+    soil, and ``servo_error_rel`` reports it."""
+    _, result, _ = tested
+    for run in result.runs[0]:
+        assert run.info["consolidated"]
+        err = np.abs(run.normal_stress_measured_Pa - run.normal_stress_Pa) / run.normal_stress_Pa
+        assert np.mean(err) < 0.05, (run.normal_stress_Pa, err.mean())
+        assert run.servo_error_rel == pytest.approx(np.max(err))
+        assert run.inertial_number <= 3e-3 * (1 + 1e-12)
+
+
+def test_the_wall_shear_force_equals_the_contacts_across_the_shear_plane(tested):
+    """At the last record: the horizontal force the particles above the shear plane get from
+    the walls (the upper box and the platen push them) balances the force they get from the
+    particles below through the contacts across the plane, to within their inertia (a few %
+    at I = 3e-3); and the walls' part is the shear force the test reports."""
+    _, result, kept = tested
+    for run in result.runs[0]:
+        k, state, walls, t, _, _ = kept[run.normal_stress_Pa]
+        p = state.particles
+        params = SPEC.mats.to_params(density=result.specimens[0].particle_density,
+                                     gravity=(0.0, 0.0, 0.0))
+        _, _, width, height = shear._geometry(SPEC)
+        cfg = dem.make_config(1e-6, dem.Box((0, 0, 0), (width, width, 2 * height),
+                                            (False, False, False)),
+                              p.radius, params, rolling=SPEC.rolling, cohesion=SPEC.cohesion,
+                              check_dt=False, wall_lists=False)
+        derived = derived_quantities(p, params)
+        f_pp, *_ = compute_forces(p, state.pairs, (), (), params, cfg, (), t, derived, 0.0)
+        f_all = p.force
+        above = np.asarray(p.pos[:, 2]) > 0.5 * height
+        across = float(jnp.sum(jnp.where(above, f_pp[:, 0], 0.0)))       # from below
+        from_walls = float(jnp.sum(jnp.where(above, f_all[:, 0] - f_pp[:, 0], 0.0)))
+        assert from_walls > 0 and across < 0
+        assert abs(across + from_walls) < 0.1 * from_walls, (across, from_walls)
+        area = width * width
+        # the walls' force on the upper part is the shear force the test reports (the record
+        # is the mean over the last servo interval, the state its last step: within 30 %)
+        assert from_walls / area == pytest.approx(run.shear_stress_Pa[-1], rel=0.3)
+
+
+def test_one_compile_for_the_whole_shear(tested):
+    """The servo changes the walls' values, not their shapes: no recompiles between the
+    shear's records while the pair list keeps its capacity."""
+    _, result, kept = tested
+    for sigma, (k, state, walls, t, cap, cache) in kept.items():
+        assert cache >= 1
+    caps = {v[4] for v in kept.values()}
+    sizes = [v[5] for v in kept.values()]
+    if len(caps) == 1:
+        assert sizes[0] == sizes[-1]
+
+
+def test_files_and_resume(tested, monkeypatch, capsys):
+    from jaxregolith.scenes.shear_files import write_shear_outputs
+
+    out, result, _ = tested
+    summary = write_shear_outputs(out, result, command="test")
+    for key in ("cohesion_Pa", "cohesion_se_Pa", "friction_angle_deg", "friction_angle_se_deg",
+                "r2", "normal_stresses_Pa", "peak_shear_stresses_Pa", "residual_cohesion_Pa",
+                "residual_friction_angle_deg", "bulk_density_kg_m3", "solid_fraction",
+                "inertial_number_max", "bond_numbers", "particles", "steps", "wall_s",
+                "materials", "seed", "commit"):
+        assert key in summary
+    assert summary["normal_stresses_Pa"] == [300.0, 1000.0]
+    # Bo = 1.5 pi Gamma R* / (sigma d^2): inversely proportional to the normal stress
+    from jaxregolith.scenes.scales import get_scale
+
+    r = get_scale("tiny").radius_mean
+    gamma = SPEC.mats.particle_particle.surface_energy_J_m2
+    assert summary["bond_numbers"][0] == pytest.approx(1.5 * math.pi * gamma * r / 2 / (300.0 * 4 * r * r), rel=1e-12)
+    assert summary["bond_numbers"][0] == pytest.approx(summary["bond_numbers"][1] * 1000 / 300, rel=1e-12)
+    rows = (out / "shear.csv").read_text().splitlines()
+    assert rows[1] == "replicate,normal_stress_Pa,displacement_m,shear_stress_Pa,normal_stress_measured_Pa,dilation_m"
+    assert len(rows) - 2 == sum(r.displacement_m.size for r in result.runs[0])
+    assert (out / "shear.png").stat().st_size > 10_000
+    json.loads((out / "summary.json").read_text())
+    # a rerun finds every run finished and computes nothing
+    monkeypatch.setattr(shear, "shear_once", lambda *a, **k: pytest.fail("recomputed a finished run"))
+    again = shear.run_shear(SPEC, out, replicates=1)
+    assert (again.peak.cohesion_Pa, again.peak.friction_angle_deg) == (
+        result.peak.cohesion_Pa, result.peak.friction_angle_deg)
+    np.testing.assert_array_equal(again.runs[0][1].shear_stress_Pa, result.runs[0][1].shear_stress_Pa)
