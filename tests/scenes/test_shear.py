@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from jaxregolith import dem
-from jaxregolith.cli import main
 from jaxregolith.dem.forces import compute_forces, derived_quantities
 from jaxregolith.scenes import shear
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
