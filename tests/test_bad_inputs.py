@@ -339,6 +339,15 @@ DEM_SHEAR = [
     (["--state", "loose", "--surface-energy=-1", "--out", "{d}/s"], "--surface-energy -1 is outside"),
 ]
 
+DEM_REPOSE = [
+    (["--out", "{d}/r", "--cylinder-diameter", "3"], "--cylinder-diameter 3 is outside the valid range [6, 100]"),
+    (["--out", "{d}/r", "--fill", "nan"], "--fill nan is outside"),
+    (["--out", "{d}/r", "--lift-speed", "0"], "--lift-speed 0 is outside"),
+    (["--out", "{d}/r", "--scale", "big"], "argument --scale: invalid choice"),
+    (["--out", "{good}"], "exists and is not a directory"),
+    (["--out", "{d}/r", "--rolling-friction=-1"], "--rolling-friction -1 is outside"),
+]
+
 DEM_STUDY = [
     (["--digging-angles", "100", "--out", "{d}/s"], "--digging-angles: 100 deg is outside [2, 90]"),
     (["--digging-angles", "50,abc", "--out", "{d}/s"], "must be a comma-separated list of numbers"),
@@ -383,6 +392,13 @@ def test_dem_shear_rejects(argv, needle, inputs, capsys):
     assert needle.format(**inputs) in line
 
 
+@pytest.mark.parametrize("argv, needle", DEM_REPOSE, ids=_ids)
+def test_dem_repose_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "repose", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem repose: error:")
+    assert needle.format(**inputs) in line
+
+
 @pytest.mark.parametrize("argv, needle", DEM_STUDY, ids=_ids)
 def test_dem_study_rejects(argv, needle, inputs, capsys):
     line = check_bad_input(["dem", "study", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
@@ -422,5 +438,5 @@ def test_unknown_commands_and_options(argv, needle, inputs, capsys):
 
 def test_the_table_is_big_enough():
     rows = (PREDICT, SWEEP, CALIBRATE, DEM_EXCAVATE, DEM_STUDY, DEM_VALIDATE, DEM_MATERIALS,
-            DEM_SHEAR, TOP)
+            DEM_SHEAR, DEM_REPOSE, TOP)
     assert sum(len(r) for r in rows) + 5 + 3 >= 79

@@ -4,7 +4,7 @@
   cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
 * ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
 * ``jaxregolith dem materials``: :mod:`.dem_materials`.
-* ``jaxregolith dem shear``: :mod:`.dem_lab`.
+* ``jaxregolith dem shear``, ``dem repose``: :mod:`.dem_lab`.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""``jaxregolith dem shear``: the virtual laboratory's direct shear test (Table 3).
+"""``jaxregolith dem shear`` and ``dem repose``: the virtual laboratory's tests.
 
-The work is :func:`jaxregolith.scenes.shear.run_shear` and the files
-:func:`jaxregolith.scenes.shear_files.write_shear_outputs`; this module is argparse, the console
-lines and the exit codes.
+The work is :func:`jaxregolith.scenes.shear.run_shear` (files:
+:func:`jaxregolith.scenes.shear_files.write_shear_outputs`) and
+:func:`jaxregolith.scenes.repose.run_repose` (files: :func:`jaxregolith.scenes.repose_files.write_repose_outputs`);
+this module is argparse, the console lines and the exit codes.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from jaxregolith.cli._common import check_output_dir, option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
 from jaxregolith.errors import InputError
 from jaxregolith.params import read_table
+from jaxregolith.scenes.repose import ReposeSpec, run_repose
+from jaxregolith.scenes.repose_files import write_repose_outputs
 from jaxregolith.scenes.scales import SCALES
 from jaxregolith.scenes.shear import EXCAVATION_STRESSES_PA, LAB_STRESSES_PA, ShearSpec, run_shear
 from jaxregolith.scenes.shear_files import write_shear_outputs
@@ -67,6 +70,29 @@ def register(dem_subparsers) -> None:
     add_materials_options(p)
     p.set_defaults(func=_shear)
 
+    r = dem_subparsers.add_parser(
+        "repose",
+        help="angle of repose by the lifting cylinder (EDEM's calibration kit)",
+        description=(
+            "Fill a tube standing on the floor, lift it slowly and measure the slope of the "
+            "heap the material forms: summary.json (angle_of_repose_deg, the heap's height and "
+            "radius) and repose.png (the heap from the side and its profile). A cohesive "
+            "material may stand where the tube was: its angle is then 90 deg."
+        ),
+    )
+    r.add_argument("--scale", default="cpu", choices=tuple(SCALES), help="particle scale (default cpu)")
+    r.add_argument("--cylinder-diameter", type=float, default=12.0, metavar="D_MAX",
+                   help="the tube's diameter in largest particle diameters (default 12)")
+    r.add_argument("--fill", type=float, default=1.5, metavar="RATIO",
+                   help="fill height over the tube's diameter (default 1.5)")
+    r.add_argument("--lift-speed", type=float, default=0.01, metavar="M_S",
+                   help="the tube's speed upwards in m/s (default 0.01)")
+    r.add_argument("--seed", type=int, default=0, help="random seed of the fill")
+    r.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_materials_options(r)
+    r.set_defaults(func=_repose)
+
 
 def _stresses(args) -> tuple:
     if args.lab_range:
@@ -113,4 +139,24 @@ def _shear(args) -> int:
           f"{summary['wall_s']:.0f} s -> {out}")
     if math.isnan(se_c):
         print("  (two normal stresses: the line is exact, its standard errors are undefined)")
+    return 0
+
+
+_REPOSE_OPTIONS = {"cylinder_d": "--cylinder-diameter {value:g}", "fill_ratio": "--fill {value:g}",
+                   "lift_speed": "--lift-speed {value:g}"}
+
+
+def _repose(args) -> int:
+    out = check_output_dir(args.out)
+    materials = materials_from_args(args, args.scale)
+    spec = ReposeSpec(scale=args.scale, cylinder_d=args.cylinder_diameter, fill_ratio=args.fill,
+                      lift_speed=args.lift_speed, materials=materials, seed=args.seed)
+    with option_names(_REPOSE_OPTIONS):
+        spec.validate()
+    result = run_repose(spec, progress=not args.no_progress)
+    summary = write_repose_outputs(out, spec, result)
+    note = " (the material stood where the tube was)" if result.stood else ""
+    print(f"angle of repose {summary['angle_of_repose_deg']:.1f} deg{note}; heap "
+          f"{1e3 * result.heap_height_m:.0f} mm high, {1e3 * result.heap_radius_m:.0f} mm in "
+          f"radius; {result.particles} particles, {result.steps} steps, {result.wall_s:.0f} s -> {out}")
     return 0

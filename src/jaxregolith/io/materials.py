@@ -109,6 +109,13 @@ class Materials:
     walls: tuple
     name: str = ""
 
+    def cohesion_law(self, law: str = "jkr") -> str:
+        """``law`` where any contact has a surface energy, else ``"none"``: a scene switches
+        JKR off at trace time when the materials have no cohesion."""
+        gammas = [self.particle_particle.surface_energy_J_m2] + [
+            w.contact.surface_energy_J_m2 for _, w in self.walls]
+        return law if max(gammas) > 0 else "none"
+
     def wall(self, name: str) -> Wall:
         for n, w in self.walls:
             if n == name:

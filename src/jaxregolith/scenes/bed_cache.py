@@ -38,7 +38,7 @@ def prepare_bed(scene: ExcavationScene, cache_dir=None, progress: bool = False) 
     spec = scene.bed
     rho_pour = (spec.particle_density if spec.method == "compaction" else PAPER_POUR_DENSITY)
     params = scene_params(scene, rho_pour, gravity=scene.settle_gravity)
-    b = _bed.pour(spec, params, rolling=scene.rolling, cohesion=scene.cohesion,
+    b = _bed.pour(spec, params, rolling=scene.rolling, cohesion=scene.materials.cohesion_law(scene.cohesion),
                   dt_fraction=POUR_DT_FRACTION, progress=progress)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -168,7 +168,7 @@ def _setup(scene: ExcavationScene, bed: Bed, dtype) -> _Rig:
     box = Box((0.0, 0.0, 0.0), (bed.length, bed.width, max(top, float(shovel.pivot[2])) + 0.01),
               (True, True, False))
     skin = None if scene.skin_r is None else scene.skin_r * float(np.max(bed.radius))
-    cfg = make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.cohesion,
+    cfg = make_config(dt, box, radius, params, rolling=scene.rolling, cohesion=scene.materials.cohesion_law(scene.cohesion),
                       skin=skin, pair_blocks=scene.pair_blocks)
     mobile, kept = select_particles(scene, bed, shovel, cfg.skin)
     idx = np.nonzero(kept)[0]
