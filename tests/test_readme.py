@@ -93,8 +93,19 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     for a in argv:  # the shell's globbing
         globbed.extend(sorted(str(p) for p in Path().glob(a)) if "*" in a else [a])
     recorder = _Recorder()
+    import jaxregolith.cli.dem_lab as lab_cli
+
     monkeypatch.setattr(exc_cli, "run_one", recorder)
     monkeypatch.setattr(exc_cli, "run_study", recorder)
+    monkeypatch.setattr(lab_cli, "run_shear", recorder)
+    monkeypatch.setattr(lab_cli, "run_repose", recorder)
+    monkeypatch.setattr(lab_cli, "write_shear_outputs", lambda *a, **k: {
+        "cohesion_Pa": 0.0, "cohesion_se_Pa": 0.0, "friction_angle_deg": 0.0,
+        "friction_angle_se_deg": 0.0, "r2": 1.0, "residual_cohesion_Pa": 0.0,
+        "residual_friction_angle_deg": 0.0, "particles": 0, "steps": 0, "wall_s": 0.0})
+    monkeypatch.setattr(lab_cli, "write_repose_outputs", lambda *a, **k: {
+        "angle_of_repose_deg": 0.0, "stood": False, "heap_height_m": 0.0, "heap_radius_m": 0.0,
+        "particles": 0, "steps": 0, "wall_s": 0.0})
     from jaxregolith.dem.validate import Case
 
     def recorded_case(name):
@@ -106,7 +117,9 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     rc = main(globbed)
     out = capsys.readouterr()
     assert rc == 0, out.err
-    if argv[0] == "dem":  # every check passed and the runs would have started
+    if argv[:2] == ["dem", "materials"]:  # fast: runs for real
+        assert (tmp_path / argv[-1]).stat().st_size > 0
+    elif argv[0] == "dem":  # every check passed and the runs would have started
         n = len(dem_cli.CASE_NAMES) if argv[1] == "validate" else 1
         assert len(recorder.calls) == n
     for opt in ("--csv", "--json", "--plot"):

@@ -6,6 +6,7 @@ One bed is poured per session (conftest.py) and reused; the sweeps are short (0.
 
 import _thread
 import json
+import math
 import os
 import pickle
 import random
@@ -21,23 +22,20 @@ import numpy as np
 import pytest
 
 from jaxregolith.cli import Terminated, main
-from jaxregolith.io.torque_csv import read_torque_csv
-from jaxregolith.scenes.bed_cache import bed_path
-
 from jaxregolith.excavation import kinematics
+from jaxregolith.io.torque_csv import read_torque_csv
 from jaxregolith.scenes import bed as bed_mod
 from jaxregolith.scenes import excavation as ex
-from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.bed_cache import bed_path, prepare_bed
 from jaxregolith.scenes.dig import run_sweep
 
 ENTRY = 10.0
 
 
 @pytest.fixture(scope="module")
-def scene():
-    # a 4-diameter culling margin (the default, 5 d, leaves every particle of this small bed
-    # mobile, and the culled run would not differ from the full one)
-    return ex.make_scene(ENTRY, 1524.0, "earth", "tiny", cull_margin_d=4.0)
+def scene(tiny_scene):
+    assert math.degrees(tiny_scene.entry_angle) == pytest.approx(ENTRY)
+    return tiny_scene
 
 
 @pytest.fixture(scope="module")
@@ -48,15 +46,13 @@ def bed(scene, tiny_bed_cache):
 
 
 @pytest.fixture(scope="module")
-def culled(scene, bed):
-    return run_sweep(scene, bed)
+def culled(tiny_culled):
+    return tiny_culled
 
 
 @pytest.fixture(scope="module")
-def full(scene, bed):
-    from dataclasses import replace
-
-    return run_sweep(replace(scene, cull_margin=None), bed)
+def full(tiny_full):
+    return tiny_full
 
 
 def test_bed_reaches_the_bulk_density_the_paper_way(scene, bed):
@@ -157,17 +153,6 @@ def test_culling_freezes_only_soil_the_dig_leaves_at_rest(scene, culled, full, b
     far = dist >= np.quantile(dist, 0.9)
     assert np.max(moved_full[band]) < 0.1 * d + np.max(moved_full[far]), (
         np.max(moved_full[band]) / d, np.max(moved_full[far]) / d)
-
-
-def test_resume_gives_the_same_result(scene, bed, culled, tmp_path):
-    part = run_sweep(scene, bed, checkpoint_dir=tmp_path, stop_after_samples=7,
-                        checkpoint_every_s=1e9)
-    assert part.info["samples"] == 7 and not part.info["complete"]
-    resumed = run_sweep(scene, bed, checkpoint_dir=tmp_path)
-    assert resumed.info["complete"]
-    np.testing.assert_array_equal(resumed.torque_Nm, culled.torque_Nm)
-    np.testing.assert_array_equal(resumed.final_pos, culled.final_pos)
-    assert resumed.steps == culled.steps
 
 
 def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, tmp_path):

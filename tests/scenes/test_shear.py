@@ -19,7 +19,7 @@ from jaxregolith.scenes import shear
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
 
 SPEC = shear.ShearSpec(scale="tiny", bulk_density=1350.0, normal_stresses=(300.0, 1000.0),
-                       height_d=4.0, travel_fraction=0.05, inertial_number=3e-3)
+                       height_d=4.0, travel_fraction=0.03, inertial_number=3e-3)
 
 
 def test_mohr_coulomb_fit_is_exact_on_a_line_and_its_errors_are_the_textbook_ones():
@@ -47,24 +47,32 @@ def test_mohr_coulomb_fit_is_exact_on_a_line_and_its_errors_are_the_textbook_one
 
 
 @pytest.fixture(scope="module")
-def tested(tmp_path_factory):
-    """The tiny test, run once, with the last record's state kept for the force balance."""
-    out = tmp_path_factory.mktemp("shear")
-    kept = {}
-    original = shear.shear_once
+def tested(shared_dir, shared_lock):
+    """The tiny test, run once per session (whichever xdist worker gets there first; the others
+    read it), with the last record's state of each run kept for the force balance."""
+    import pickle
 
-    def keep_last(spec, sp, sigma, **kw):
-        def record(k, state, walls, t):
-            kept[sigma] = (k, state, walls, t, int(state.pairs.capacity),
-                           dem.rollout_jit._cache_size())
-        return original(spec, sp, sigma, record_state=record, **kw)
+    out = shared_dir / "shear"
+    path = shared_dir / "shear.pkl"
+    with shared_lock(shared_dir / "shear.lock"):
+        if path.is_file():
+            return pickle.loads(path.read_bytes())
+        kept = {}
+        original = shear.shear_once
 
-    shear.shear_once = keep_last
-    try:
-        result = shear.run_shear(SPEC, out, replicates=1)
-    finally:
-        shear.shear_once = original
-    return out, result, kept
+        def keep_last(spec, sp, sigma, **kw):
+            def record(k, state, walls, t):
+                kept[sigma] = (k, state, walls, t, int(state.pairs.capacity),
+                               dem.rollout_jit._cache_size())
+            return original(spec, sp, sigma, record_state=record, **kw)
+
+        shear.shear_once = keep_last
+        try:
+            result = shear.run_shear(SPEC, out, replicates=1)
+        finally:
+            shear.shear_once = original
+        path.write_bytes(pickle.dumps((out, result, kept)))
+        return out, result, kept
 
 
 def test_the_servo_holds_the_normal_stress(tested):

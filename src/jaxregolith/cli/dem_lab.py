@@ -155,8 +155,9 @@ def _repose(args) -> int:
         spec.validate()
     result = run_repose(spec, progress=not args.no_progress)
     summary = write_repose_outputs(out, spec, result)
-    note = " (the material stood where the tube was)" if result.stood else ""
-    print(f"angle of repose {summary['angle_of_repose_deg']:.1f} deg{note}; heap "
-          f"{1e3 * result.heap_height_m:.0f} mm high, {1e3 * result.heap_radius_m:.0f} mm in "
-          f"radius; {result.particles} particles, {result.steps} steps, {result.wall_s:.0f} s -> {out}")
+    s = summary
+    note = " (the material stood where the tube was)" if s["stood"] else ""
+    print(f"angle of repose {s['angle_of_repose_deg']:.1f} deg{note}; heap "
+          f"{1e3 * s['heap_height_m']:.0f} mm high, {1e3 * s['heap_radius_m']:.0f} mm in "
+          f"radius; {s['particles']} particles, {s['steps']} steps, {s['wall_s']:.0f} s -> {out}")
     return 0
