@@ -4,9 +4,22 @@ Float32 tests pass float32 inputs explicitly; with x64 enabled JAX keeps them fl
 promotion turns any accidental float32/float64 mix into an error instead of a hidden cast.
 """
 
+import atexit
 import os
+import shutil
+import tempfile
 
-import jax
+# One persistent compilation cache for the whole test session, shared by the xdist workers and
+# by the subprocesses the CLI tests start (they inherit the environment): a program another
+# process already compiled is read back instead of compiled again (a killed and resumed CLI run,
+# the README's commands). Made fresh for each session by the controller, as on a fresh
+# machine, and removed at its end; a cache the user set is used as it is.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="jaxregolith-test-jit-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+
+import jax  # noqa: E402  (after the cache's environment variable)
 
 # One CPU device for the whole session, whichever test runs first: the command line asks for
 # one per core (jaxregolith.cpu_devices), and a CLI test run in-process before JAX's first

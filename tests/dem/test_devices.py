@@ -10,6 +10,9 @@ import textwrap
 
 import pytest
 
+# one xdist worker runs this module whole (--dist loadgroup): its subprocess runs once
+pytestmark = pytest.mark.xdist_group("two-devices")
+
 SCRIPT = textwrap.dedent(r"""
     import json, sys
     from dataclasses import replace

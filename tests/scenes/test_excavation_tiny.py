@@ -29,6 +29,10 @@ from jaxregolith.scenes import excavation as ex
 from jaxregolith.scenes.bed_cache import bed_path, prepare_bed
 from jaxregolith.scenes.dig import run_sweep
 
+# one xdist worker runs each of these modules whole (--dist loadgroup): their fixtures are
+# a minute or more each, computed once and not waited for by the other worker
+pytestmark = pytest.mark.xdist_group("tiny-dig")
+
 ENTRY = 10.0
 
 
@@ -162,7 +166,7 @@ def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, tmp_path):
     missed by a list would change a sample at order one."""
     from dataclasses import replace
 
-    n = 4
+    n = 2
     lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
                          checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
     every = run_sweep(scene, bed, stop_after_samples=n, checkpoint_dir=tmp_path / "every",

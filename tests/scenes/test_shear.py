@@ -18,6 +18,10 @@ from jaxregolith.dem.forces import compute_forces, derived_quantities
 from jaxregolith.scenes import shear
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
 
+# one xdist worker runs each of these modules whole (--dist loadgroup): their fixtures are
+# a minute or more each, computed once and not waited for by the other worker
+pytestmark = pytest.mark.xdist_group("tiny-shear")
+
 SPEC = shear.ShearSpec(scale="tiny", bulk_density=1350.0, normal_stresses=(300.0, 1000.0),
                        height_d=4.0, travel_fraction=0.03, inertial_number=3e-3)
 

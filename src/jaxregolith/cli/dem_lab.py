@@ -1,9 +1,12 @@
-"""``jaxregolith dem shear`` and ``dem repose``: the virtual laboratory's tests.
+"""``jaxregolith dem shear``, ``dem penetrate`` and ``dem repose``: the virtual laboratory.
 
 The work is :func:`jaxregolith.scenes.shear.run_shear` (files:
-:func:`jaxregolith.scenes.shear_files.write_shear_outputs`) and
-:func:`jaxregolith.scenes.repose.run_repose` (files: :func:`jaxregolith.scenes.repose_files.write_repose_outputs`);
-this module is argparse, the console lines and the exit codes.
+:func:`jaxregolith.scenes.shear_files.write_shear_outputs`),
+:func:`jaxregolith.scenes.penetration.run_penetration` (files:
+:func:`jaxregolith.scenes.penetration_files.write_penetration_outputs`) and
+:func:`jaxregolith.scenes.repose.run_repose` (files:
+:func:`jaxregolith.scenes.repose_files.write_repose_outputs`); this module is argparse, the
+console lines and the exit codes.
 """
 
 from __future__ import annotations
@@ -14,7 +17,9 @@ import time
 from jaxregolith.cli._common import check_output_dir, option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
 from jaxregolith.errors import InputError
-from jaxregolith.params import read_table
+from jaxregolith.params import read_table, resolve_gravity
+from jaxregolith.scenes.penetration import ASABE_CONE, PenetrationSpec, run_penetration
+from jaxregolith.scenes.penetration_files import write_penetration_outputs
 from jaxregolith.scenes.repose import ReposeSpec, run_repose
 from jaxregolith.scenes.repose_files import write_repose_outputs
 from jaxregolith.scenes.scales import SCALES
@@ -40,12 +45,7 @@ def register(dem_subparsers) -> None:
             "again to resume: finished runs are kept."
         ),
     )
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--bulk-density", type=float, metavar="KG_M3",
-                   help="the specimen's bulk density in kg/m^3 (Table 2: 1290, 1350, 1430)")
-    g.add_argument("--state", choices=_STATES,
-                   help="a JLU-6 state of Table 2 (its bulk density: loose 1290, medium 1350, "
-                        "dense 1430 kg/m^3)")
+    _add_density(p, "specimen")
     s = p.add_mutually_exclusive_group()
     s.add_argument("--normal-stress", metavar="PA,PA,...",
                    help="normal stresses in Pa (default: "
@@ -69,6 +69,44 @@ def register(dem_subparsers) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_materials_options(p)
     p.set_defaults(func=_shear)
+
+    c = dem_subparsers.add_parser(
+        "penetrate",
+        help="virtual cone penetration test (ASABE S313.3 cone): resistance against depth",
+        description=(
+            "Push a standard cone penetrometer (ASABE S313.3: 30 deg cone, 20.27 mm base, "
+            "15.88 mm shaft, 30 mm/s) into a periodic bed poured to the bulk density, to "
+            "12.5 cm as Table 4; writes penetration.csv (the cone index in kPa against the "
+            "depth of the cone's base), penetration.png with Table 4 beside it, and "
+            "summary.json (the resistance at Table 4's depths, the wall and floor effect). "
+            "Run again to resume."
+        ),
+    )
+    _add_density(c, "bed")
+    c.add_argument("--scale", default="cpu", choices=tuple(SCALES),
+                   help="particle scale: cpu (6 mm, default), paper (3 mm), tiny (tests)")
+    c.add_argument("--max-depth", type=float, default=0.125, metavar="M",
+                   help="deepest cone-base depth in m (default 0.125, Table 4's)")
+    c.add_argument("--cone-diameter", type=float, default=ASABE_CONE["base_diameter"],
+                   metavar="M", help="cone base diameter in m (default 0.02027, ASABE's small cone)")
+    c.add_argument("--cone-angle", type=float, default=ASABE_CONE["cone_angle_deg"],
+                   metavar="DEG", help="the cone's included angle in degrees (default 30)")
+    c.add_argument("--shaft-diameter", type=float, default=ASABE_CONE["shaft_diameter"],
+                   metavar="M", help="shaft diameter in m (default 0.01588)")
+    c.add_argument("--speed", type=float, default=ASABE_CONE["speed"], metavar="M_S",
+                   help="push speed in m/s (default 0.03, ASABE's)")
+    c.add_argument("--cell-width", type=float, default=6.0, metavar="CONES",
+                   help="the periodic bed's width in cone base diameters (default 6)")
+    c.add_argument("--gravity", default="earth", metavar="earth|moon|M_S2",
+                   help="gravity of the pour and the test (default earth: Table 4 is a ground test)")
+    c.add_argument("--replicates", type=int, default=1, metavar="N",
+                   help="pours from N seeds (--seed, --seed + 1, ...); the summary gives the "
+                        "mean and the standard deviation (default 1)")
+    c.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
+    c.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    c.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_materials_options(c)
+    c.set_defaults(func=_penetrate)
 
     r = dem_subparsers.add_parser(
         "repose",
@@ -94,6 +132,28 @@ def register(dem_subparsers) -> None:
     r.set_defaults(func=_repose)
 
 
+def _add_density(p, what: str) -> None:
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--bulk-density", type=float, metavar="KG_M3",
+                   help=f"the {what}'s bulk density in kg/m^3 (Table 2: 1290, 1350, 1430)")
+    g.add_argument("--state", choices=_STATES,
+                   help="a JLU-6 state of Table 2 (its bulk density: loose 1290, medium 1350, "
+                        "dense 1430 kg/m^3)")
+
+
+def _density(args) -> float:
+    if args.state is not None:
+        rows = {r["state"]: float(r["bulk_density_kg_m3"]) for r in read_table("table2_bulk_density")}
+        return rows[args.state]
+    return args.bulk_density
+
+
+def _replicates(args) -> int:
+    if not (isinstance(args.replicates, int) and args.replicates >= 1):
+        raise InputError(f"--replicates {args.replicates}: must be >= 1")
+    return args.replicates
+
+
 def _stresses(args) -> tuple:
     if args.lab_range:
         return LAB_STRESSES_PA
@@ -115,20 +175,15 @@ _OPTIONS = {"normal_stress": "--normal-stress {value:g}", "bulk_density": "--bul
 def _shear(args) -> int:
     t0 = time.perf_counter()
     out = check_output_dir(args.out)
-    if args.state is not None:
-        rows = {r["state"]: float(r["bulk_density_kg_m3"]) for r in read_table("table2_bulk_density")}
-        density = rows[args.state]
-    else:
-        density = args.bulk_density
-    if not (isinstance(args.replicates, int) and args.replicates >= 1):
-        raise InputError(f"--replicates {args.replicates}: must be >= 1")
+    density = _density(args)
+    replicates = _replicates(args)
     materials = materials_from_args(args, args.scale)
     spec = ShearSpec(scale=args.scale, bulk_density=density, normal_stresses=_stresses(args),
                      width_d=args.box_width, inertial_number=args.inertial_number,
                      travel_fraction=args.travel, materials=materials, seed=args.seed)
     with option_names(_OPTIONS):
         spec.validate()
-    result = run_shear(spec, out, replicates=args.replicates, progress=not args.no_progress)
+    result = run_shear(spec, out, replicates=replicates, progress=not args.no_progress)
     summary = write_shear_outputs(out, result, wall_s=time.perf_counter() - t0)
     c, se_c = summary["cohesion_Pa"], summary["cohesion_se_Pa"]
     phi, se_phi = summary["friction_angle_deg"], summary["friction_angle_se_deg"]
@@ -139,6 +194,33 @@ def _shear(args) -> int:
           f"{summary['wall_s']:.0f} s -> {out}")
     if math.isnan(se_c):
         print("  (two normal stresses: the line is exact, its standard errors are undefined)")
+    return 0
+
+
+_PEN_OPTIONS = {"bulk_density": "--bulk-density {value:g}", "max_depth": "--max-depth {value:g}",
+                "base_diameter": "--cone-diameter {value:g}",
+                "cone_angle_deg": "--cone-angle {value:g}",
+                "shaft_diameter": "--shaft-diameter {value:g}", "speed": "--speed {value:g}",
+                "width_cones": "--cell-width {value:g}", "gravity": "--gravity {value:g}"}
+
+
+def _penetrate(args) -> int:
+    t0 = time.perf_counter()
+    out = check_output_dir(args.out)
+    replicates = _replicates(args)
+    materials = materials_from_args(args, args.scale)
+    spec = PenetrationSpec(scale=args.scale, bulk_density=_density(args), max_depth=args.max_depth,
+                           base_diameter=args.cone_diameter, cone_angle_deg=args.cone_angle,
+                           shaft_diameter=args.shaft_diameter, speed=args.speed,
+                           width_cones=args.cell_width, gravity=resolve_gravity(args.gravity),
+                           materials=materials, seed=args.seed)
+    with option_names(_PEN_OPTIONS):
+        spec.validate()
+    runs = run_penetration(spec, out, replicates=replicates, progress=not args.no_progress)
+    s = write_penetration_outputs(out, spec, runs, wall_s=time.perf_counter() - t0)
+    at = ", ".join(f"{100 * d:g} cm {v:.0f}" for d, v in zip(s["depths_m"], s["resistance_kPa"]))
+    print(f"resistance [kPa]: {at}; {s['particles']} particles, {s['steps']} steps, "
+          f"{s['wall_s']:.0f} s -> {out}")
     return 0
 
 

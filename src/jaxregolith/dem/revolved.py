@@ -12,6 +12,7 @@ undefined; it is taken as +x there, with values and gradients finite (double whe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import jax
@@ -22,7 +23,7 @@ from jaxregolith.dem.boundaries import WallContact
 from jaxregolith.dem.plates import first_of_shared
 from jaxregolith.errors import InputError
 
-__all__ = ["Revolved", "cone_penetrometer", "cylinder"]
+__all__ = ["Revolved", "cone_penetrometer", "cone_tip", "cylinder"]
 
 
 @jax.tree_util.register_dataclass
@@ -114,28 +115,40 @@ def _make(segments, axis_point, velocity, material, torque_center, dtype):
                     velocity=a(velocity), torque_center=a(tc), material=material)
 
 
-def cone_penetrometer(base_diameter: float, cone_angle_deg: float, shaft_diameter: float,
-                      shaft_length: float, *, tip=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
-                      material="tool", dtype=None) -> Revolved:
-    """A cone penetrometer with its tip at ``tip`` [m] (at t = 0), pointing down: the cone
-    (``cone_angle_deg`` included angle, ``base_diameter``), the flat ring between the cone's
-    base and the shaft, and the shaft (``shaft_diameter``, ``shaft_length`` above the base).
-    Slots: cone, ring, shaft."""
-    import math
-
+def _cone_segments(base_diameter, cone_angle_deg, shaft_diameter):
     rb, rs = 0.5 * base_diameter, 0.5 * shaft_diameter
-    if not (0 < rs <= rb and shaft_length > 0 and 0 < cone_angle_deg < 180):
-        raise InputError(f"cone penetrometer: need 0 < shaft diameter <= base diameter, a "
-                         f"positive shaft length and a cone angle in (0, 180) deg; got base "
-                         f"{base_diameter:g} m, shaft {shaft_diameter:g} m, length "
-                         f"{shaft_length:g} m, {cone_angle_deg:g} deg")
+    if not (0 < rs <= rb and 0 < cone_angle_deg < 180):
+        raise InputError(f"cone penetrometer: need 0 < shaft diameter <= base diameter and a "
+                         f"cone angle in (0, 180) deg; got base {base_diameter:g} m, shaft "
+                         f"{shaft_diameter:g} m, {cone_angle_deg:g} deg")
     h = rb / math.tan(math.radians(0.5 * cone_angle_deg))  # cone height
     segments = [(0.0, 0.0, rb, h)]
     if rs < rb:
         segments.append((rb, h, rs, h))
-    else:  # no ring: a zero-length segment is not allowed; the shaft starts at the rim
-        segments.append((rb, h, rb, h + 1e-3 * h))
-    segments.append((rs, segments[-1][3], rs, h + shaft_length))
+    return segments, h
+
+
+def cone_tip(base_diameter: float, cone_angle_deg: float, shaft_diameter: float, *,
+             tip=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), material="tool",
+             dtype=None) -> Revolved:
+    """A penetrometer's cone without its shaft, tip at ``tip`` [m] (at t = 0), pointing down:
+    the cone (``cone_angle_deg`` included angle, ``base_diameter``) and, where the shaft is
+    thinner, the flat ring between the cone's base and the shaft. Slots: cone, ring."""
+    segments, _ = _cone_segments(base_diameter, cone_angle_deg, shaft_diameter)
+    return _make(segments, tip, velocity, material, None, dtype)
+
+
+def cone_penetrometer(base_diameter: float, cone_angle_deg: float, shaft_diameter: float,
+                      shaft_length: float, *, tip=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                      material="tool", dtype=None) -> Revolved:
+    """:func:`cone_tip` and its shaft (``shaft_diameter``, ``shaft_length`` above the cone's
+    base) as one wall. Slots: cone, ring (where the shaft is thinner), shaft."""
+    if not shaft_length > 0:
+        raise InputError(f"cone penetrometer: the shaft length must be positive; got "
+                         f"{shaft_length:g} m")
+    segments, h = _cone_segments(base_diameter, cone_angle_deg, shaft_diameter)
+    rs = 0.5 * shaft_diameter
+    segments.append((rs, h, rs, h + shaft_length))
     return _make(segments, tip, velocity, material, None, dtype)
 
 

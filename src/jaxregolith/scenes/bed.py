@@ -50,6 +50,10 @@ __all__ = [
 ]
 
 BED_METHODS = ("paper", "compaction")
+#: Pair-list slots per particle a settled bed needs (about 4.2 measured with a skin of half the
+#: largest radius, and a margin): :func:`pour`'s ``presize`` allocates this many up front, so
+#: that the list is not grown (and the step recompiled) six times as the lattice collapses.
+SETTLED_PAIRS_PER_PARTICLE = 4.5
 
 
 @dataclass(frozen=True)
@@ -250,7 +254,8 @@ def measure_packing(pos, radius, length, width, cell):
 
 def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
          dt_fraction: float = 0.2, max_time: float = 1.5, settle_speed: float = 5e-3,
-         segment_time: float = 0.02, dtype=None, progress: bool = False) -> Bed:
+         segment_time: float = 0.02, dtype=None, progress: bool = False,
+         presize: bool = False) -> Bed:
     """Pour the spec's particles from a loose lattice onto a floor at z = 0 and let them settle.
 
     ``params``: :class:`jaxregolith.dem.DEMParams` (its density is the pour's particle density;
@@ -263,6 +268,12 @@ def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
     With ``method="compaction"`` the settled bed is pressed by a lid moving down at 0.05 m/s
     until its mean height gives the target solid fraction, the lid is lifted away and the bed
     relaxes (``InputError`` if the pour is already denser than the target).
+
+    ``presize``: allocate the pair list for the settled bed from the start
+    (:data:`SETTLED_PAIRS_PER_PARTICLE`) instead of growing it as the lattice falls: the same
+    physics with fewer compiles, but the list's size changes XLA's summation order, so a
+    presized pour is not the same pour bit for bit (the excavation's bed keeps the grown list,
+    so that its cached and documented beds stay reproducible).
     """
     spec.validate()
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
@@ -279,7 +290,8 @@ def pour(spec: BedSpec, params, *, rolling: str = "epsd", cohesion: str = "jkr",
     dt = dem.suggest_timestep(params, r, dt_fraction)
     cfg = dem.make_config(dt, box, r, params, rolling=rolling, cohesion=cohesion)
     walls = (dem.floor(0.0, dtype=dtype),)
-    state = dem.init_state(dem.make_particles(x, r), params, cfg, walls)
+    cap = int(math.ceil(SETTLED_PAIRS_PER_PARTICLE * n)) if presize else None
+    state = dem.init_state(dem.make_particles(x, r), params, cfg, walls, pair_capacity=cap)
     seg = max(int(round(segment_time / dt)), 1)
     bar = tqdm(total=int(max_time / dt), unit="step", desc="pour") if progress else None
     try:

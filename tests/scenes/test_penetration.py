@@ -1,0 +1,124 @@
+"""The virtual cone penetration test on a tiny bed: zero force before contact, resistance rising
+with depth, the floor carrying the cone's load (a quasi-static balance), resume bit for bit, the
+files and the bad inputs."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from jaxregolith.cli import main
+from jaxregolith.dem.revolved import cone_penetrometer, cone_tip
+from jaxregolith.errors import InputError
+from jaxregolith.scenes import penetration as pen
+from jaxregolith.scenes.penetration_files import table4, write_penetration_outputs
+
+# one xdist worker runs this module whole (--dist loadgroup): the bed is poured once
+pytestmark = pytest.mark.xdist_group("tiny-penetration")
+
+#: A small cone in a tiny bed: 12 mm base, 60 deg, pushed 15 mm deep at 0.1 m/s.
+SPEC = pen.PenetrationSpec(scale="tiny", bulk_density=1350.0, base_diameter=0.012,
+                           cone_angle_deg=60.0, shaft_diameter=0.008, speed=0.1,
+                           max_depth=0.015, width_cones=4.0, floor_clearance_d=2.0)
+
+
+@pytest.fixture(scope="module")
+def bed(tmp_path_factory):
+    return pen.prepare_bed(SPEC, cache_dir=tmp_path_factory.mktemp("pen-bed"))
+
+
+@pytest.fixture(scope="module")
+def run(bed):
+    return pen.penetrate_once(SPEC, bed)
+
+
+def test_the_cone_tip_is_a_cone_and_a_ring():
+    """The profile: a 60 deg cone of 12 mm base is 5.196 mm high, then the ring to the shaft."""
+    tip = cone_tip(0.012, 60.0, 0.008)
+    h = 0.006 / math.tan(math.radians(30.0))
+    np.testing.assert_allclose(np.asarray([tip.r0, tip.z0, tip.r1, tip.z1]).T,
+                               [[0, 0, 0.006, h], [0.006, h, 0.004, h]], atol=1e-15)
+    full = cone_penetrometer(0.012, 60.0, 0.012, 0.05)   # no ring when the shaft is as wide
+    assert full.n_slots == 2 and float(full.z1[1]) == pytest.approx(h + 0.05)
+
+
+def test_no_force_before_contact_and_resistance_rising_with_depth(run, bed):
+    tip = bed.surface_z - SPEC.cone_height - run.depth_m   # the tip's height at each record
+    # records whose whole travel is clear of every sphere
+    above = tip - 0.5 * SPEC.record_depth > float(np.max(bed.pos[:, 2] + bed.radius))
+    assert above.sum() >= 2
+    assert np.all(run.resistance_kPa[above] == 0.0)
+    assert np.all(np.isfinite(run.resistance_kPa)) and run.steps > 0
+    deep = run.depth_m > 0.5 * SPEC.max_depth
+    shallow = (run.depth_m > -SPEC.cone_height) & (run.depth_m < 0.0)
+    assert run.resistance_kPa[deep].mean() > 2 * run.resistance_kPa[shallow].mean() > 0
+    assert run.depth_m[-1] == pytest.approx(SPEC.max_depth, abs=SPEC.record_depth)
+
+
+def test_the_floor_carries_the_cones_load(run):
+    """Without side walls (a periodic bed) the floor's force increase balances the cone's and
+    the shaft's vertical force, up to the bed's momentum change: the push is slow against the
+    bed's wave speed, so the share is one within 10 %."""
+    assert run.floor_load_share == pytest.approx(1.0, abs=0.1)
+    assert 0.0 <= run.floor_displacement_d < 1.0  # the floor region barely moves
+
+
+def test_resume_after_an_interruption_is_bit_for_bit(run, bed, tmp_path):
+    ck = tmp_path / "ck.pkl"
+    assert pen.penetrate_once(SPEC, bed, checkpoint=ck, checkpoint_mm=5.0, stop_after_mm=5.0) is None
+    assert ck.is_file()
+    resumed = pen.penetrate_once(SPEC, bed, checkpoint=ck, checkpoint_mm=5.0)
+    np.testing.assert_array_equal(resumed.resistance_kPa, run.resistance_kPa)
+    np.testing.assert_array_equal(resumed.floor_force_N, run.floor_force_N)
+
+
+def test_files(run, tmp_path):
+    s = write_penetration_outputs(tmp_path, SPEC, [run, run], command="test")
+    assert s["depths_m"] == [0.0]                         # Table 4's depths down to 15 mm
+    assert s["resistance_kPa"] == run.at_depths([0.0])
+    assert s["resistance_kPa_std"] == [0.0]
+    assert s["table4"] == table4() and s["penetrometer"]["standard"] == "custom"
+    rows = (tmp_path / "penetration.csv").read_text().splitlines()
+    assert rows[1] == "replicate,depth_m,resistance_kPa,shaft_force_N,floor_force_N"
+    assert len(rows) == 2 + 2 * run.depth_m.size
+    assert (tmp_path / "penetration.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "summary.json").read_text())["particles"] == run.particles
+
+
+def test_table4_is_read_as_transcribed():
+    t = table4()
+    assert t["depth_m"] == pytest.approx([0.0, 0.025, 0.05, 0.075, 0.1, 0.125])
+    assert t["medium"][-1] == 1123.0 and t["dense"][2] == 175.0
+
+
+@pytest.mark.parametrize("field,value,msg", [
+    ("speed", -0.01, "speed"), ("base_diameter", float("nan"), "base_diameter"),
+    ("shaft_diameter", 0.03, "shaft_diameter"), ("width_cones", 1.0, "width_cones"),
+    ("bulk_density", 200.0, "bulk_density")])
+def test_bad_specs_are_named(field, value, msg):
+    from dataclasses import replace
+
+    with pytest.raises(InputError, match=msg):
+        replace(SPEC, **{field: value}).validate()
+
+
+def test_a_bed_too_shallow_for_the_depth_is_refused(bed):
+    from dataclasses import replace
+
+    with pytest.raises(InputError, match="max_depth"):
+        pen.penetrate_once(replace(SPEC, max_depth=0.03), bed)
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--bulk-density", "1350", "--speed", "0"], "--speed"),
+    (["--state", "medium", "--cone-angle", "200"], "--cone-angle"),
+    (["--state", "medium", "--gravity", "mars"], "gravity"),
+    (["--state", "medium", "--replicates", "0"], "--replicates"),
+])
+def test_cli_bad_inputs_exit_2_with_one_line(args, msg, tmp_path, capsys):
+    out = tmp_path / "o"
+    rc = main(["dem", "penetrate", *args, "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and msg in err and len(err.splitlines()) == 1
+    assert not out.exists()
