@@ -99,6 +99,9 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(exc_cli, "run_study", recorder)
     monkeypatch.setattr(lab_cli, "run_shear", recorder)
     monkeypatch.setattr(lab_cli, "run_repose", recorder)
+    monkeypatch.setattr(lab_cli, "run_penetration", recorder)
+    monkeypatch.setattr(lab_cli, "write_penetration_outputs", lambda *a, **k: {
+        "depths_m": [0.0], "resistance_kPa": [0.0], "particles": 0, "steps": 0, "wall_s": 0.0})
     monkeypatch.setattr(lab_cli, "write_shear_outputs", lambda *a, **k: {
         "cohesion_Pa": 0.0, "cohesion_se_Pa": 0.0, "friction_angle_deg": 0.0,
         "friction_angle_se_deg": 0.0, "r2": 1.0, "residual_cohesion_Pa": 0.0,

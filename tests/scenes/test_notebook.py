@@ -1,4 +1,4 @@
-"""notebooks/02_dem_vs_model.ipynb runs top to bottom in quick mode."""
+"""notebooks/02_dem_vs_model.ipynb and 03_virtual_lab.ipynb run top to bottom in quick mode."""
 
 import os
 from pathlib import Path
@@ -22,3 +22,23 @@ def test_notebook_runs_in_quick_mode(monkeypatch):
                   for o in c.get("outputs", []))
     assert "quick mode" in out
     assert "lunar" in out or "virtual test curves" in out
+
+
+def test_virtual_lab_notebook_runs_in_quick_mode(monkeypatch):
+    """notebooks/03_virtual_lab.ipynb reads the shipped lab results: the envelopes beside
+    Table 3 and the penetration beside Table 4 are printed."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    monkeypatch.setenv("JAXREGOLITH_QUICK", "1")
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    monkeypatch.setenv("PYTHONPATH", src + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    path = NB.parent / "03_virtual_lab.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                                     resources={"metadata": {"path": str(path.parent)}})
+    client.execute()
+    out = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                  for o in c.get("outputs", []))
+    assert "quick mode" in out and "medium" in out
+    assert "Table 3 (c, phi)" in out and "Table 4 medium" in out
+    assert "angle of repose" in out

@@ -84,6 +84,15 @@ def test_files(run, tmp_path):
     assert len(rows) == 2 + 2 * run.depth_m.size
     assert (tmp_path / "penetration.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "summary.json").read_text())["particles"] == run.particles
+    # snapshots: the start and the end (no Table 4 depth below 0 within 15 mm but 0 itself)
+    import meshio
+
+    vtus = sorted((tmp_path / "snapshots").glob("rep0_*.vtu"))
+    assert len(vtus) == run.snapshot_depth_m.size >= 2
+    last = meshio.read(tmp_path / "snapshots" / f"rep0_{1e3 * run.snapshot_depth_m[-1]:+06.1f}mm.vtu")
+    np.testing.assert_array_equal(last.points, run.snapshot_pos[-1])
+    assert np.abs(last.point_data["displacement"]).max() < 0.5 * SPEC.width  # images taken back
+    assert (tmp_path / "snapshots" / "series.pvd").read_text().count("<DataSet") == 2 * len(vtus)
 
 
 def test_table4_is_read_as_transcribed():

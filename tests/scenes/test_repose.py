@@ -52,4 +52,7 @@ def test_the_test_runs_end_to_end(tmp_path, capsys):
     assert 0.0 < s["angle_of_repose_deg"] <= 90.0
     assert s["heap_height_m"] <= 1.0 * 6 * 0.006 + 1e-9  # no higher than the fill
     assert (out / "repose.png").stat().st_size > 10_000
+    import meshio
+
+    assert meshio.read(out / "heap.vtu").points.shape == (s["particles"], 3)
     assert s["materials"]["particle"]["shear_modulus_Pa"] == pytest.approx(1.35e7 / 4)

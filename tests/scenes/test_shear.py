@@ -161,6 +161,12 @@ def test_files_and_resume(tested, monkeypatch, capsys):
     assert len(rows) - 2 == sum(r.displacement_m.size for r in result.runs[0])
     assert (out / "shear.png").stat().st_size > 10_000
     json.loads((out / "summary.json").read_text())
+    import meshio
+
+    snap = meshio.read(out / "snapshots" / "rep0_300Pa.vtu")
+    np.testing.assert_array_equal(snap.points, result.runs[0][0].final_pos)
+    upper = snap.point_data["upper"].astype(bool)
+    assert 0 < upper.sum() < upper.size   # both halves of the box hold particles
     # a rerun finds every run finished and computes nothing
     monkeypatch.setattr(shear, "shear_once", lambda *a, **k: pytest.fail("recomputed a finished run"))
     again = shear.run_shear(SPEC, out, replicates=1)

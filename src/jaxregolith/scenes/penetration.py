@@ -182,7 +182,10 @@ def prepare_bed(spec: PenetrationSpec, replicate: int = 0, cache_dir=None, progr
 class PenetrationRun:
     """One replicate (NumPy arrays, SI units): ``depth_m`` [K] (cone base below the surface,
     negative above it), ``resistance_kPa`` [K] (cone index), ``shaft_force_N`` [K] (vertical),
-    ``floor_force_N`` [K] (the floor's vertical force increase), and the reported scalars."""
+    ``floor_force_N`` [K] (the floor's vertical force increase), the reported scalars, and
+    the particles (``snapshot_pos`` [S, N, 3], ``radius`` [N]) at the start and after the
+    cone's base passes each of Table 4's depths (``snapshot_depth_m`` [S], the depth each was
+    taken at: the first checkpoint after the crossing)."""
 
     depth_m: np.ndarray
     resistance_kPa: np.ndarray
@@ -196,6 +199,9 @@ class PenetrationRun:
     floor_displacement_d: float
     edge_displacement_d: float
     floor_load_share: float
+    snapshot_depth_m: np.ndarray | None = None
+    snapshot_pos: np.ndarray | None = None
+    radius: np.ndarray | None = None
 
     def at_depths(self, depths=TABLE4_DEPTHS_M) -> list:
         """The resistance [kPa] at ``depths`` [m], interpolated between records (0 above the
@@ -262,7 +268,12 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
     pos0 = np.asarray(bed.pos)
     w_bed = float(np.sum(params.density * 4.0 / 3.0 * np.pi * bed.radius**3)) * spec.gravity
 
-    rec = {"fz": [], "shaft": [], "floor": []}
+    rec = {"fz": [], "shaft": [], "floor": [], "snap_depth": [surface - tip_z0 - spec.cone_height],
+           "snap_pos": [pos0]}
+
+    def depth_at(n_done):
+        return surface - (tip_z0 - spec.speed * n_done * per_record * dt) - spec.cone_height
+
     state = None
     done = 0
     if checkpoint is not None and Path(checkpoint).is_file():
@@ -284,6 +295,10 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
             rec["fz"] += list(f[:, 1])
             rec["shaft"] += list(f[:, 2])
             done += k
+            passed = [d for d in TABLE4_DEPTHS_M if depth_at(done - k) < d <= depth_at(done)]
+            if passed or done == n_records:
+                rec["snap_depth"].append(depth_at(done))
+                rec["snap_pos"].append(np.asarray(state.particles.pos))
             if bar is not None:
                 bar.update(k * per_record)
             if checkpoint is not None and done < n_records:
@@ -324,13 +339,15 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
         else float("nan"),
         edge_displacement_d=float(np.percentile(dn[at_edge], 95)) if at_edge.any()
         else float("nan"),
-        floor_load_share=share)
+        floor_load_share=share, snapshot_depth_m=np.asarray(rec["snap_depth"]),
+        snapshot_pos=np.stack(rec["snap_pos"]), radius=np.asarray(bed.radius))
 
 
 def _save_run(path: Path, run: PenetrationRun) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {k: v for k, v in run.__dict__.items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in run.__dict__.items() if not isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in run.__dict__.items() if not isinstance(v, np.ndarray)
+            and v is not None}
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
     os.replace(tmp, path)

@@ -4,6 +4,8 @@
   base below the bed's surface), ``resistance_kPa`` (the cone index), ``shaft_force_N``,
   ``floor_force_N``;
 * ``penetration.png``: resistance against depth, each replicate and their mean, with Table 4;
+* ``snapshots/rep<k>_<depth>mm.vtu`` and ``snapshots/series.pvd``: the particles (with their
+  displacement) at the start and near each of Table 4's depths, for ParaView;
 * ``summary.json``: ``resistance_kPa`` at Table 4's depths (the replicates' mean, with
   ``resistance_kPa_std`` and the per-replicate lists when there are several), Table 4's rows,
   the wall and floor effect, the penetrometer, the cost and the materials.
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxregolith import __version__
+from jaxregolith.io import vtk
 from jaxregolith.params import read_table
 from jaxregolith.scenes.penetration import ASABE_CONE, TABLE4_DEPTHS_M, PenetrationSpec
 from jaxregolith.scenes.workflow import git_commit, json_default
@@ -81,7 +84,29 @@ def write_penetration_outputs(out, spec: PenetrationSpec, runs: list, command=No
         summary["resistance_kPa_replicates"] = per.tolist()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
     _plot(out / "penetration.png", spec, runs)
+    _snapshots(out / "snapshots", spec, runs)
     return summary
+
+
+def _snapshots(folder: Path, spec: PenetrationSpec, runs: list) -> None:
+    """Each replicate's particles at its snapshot depths, with their displacement since the
+    start (periodic images taken back), and one ParaView series (time: the push's, in s)."""
+    entries = []
+    for rep, run in enumerate(runs):
+        if run.snapshot_pos is None:
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        p0 = run.snapshot_pos[0]
+        cell = np.array([spec.width, spec.width])
+        for depth, pos in zip(run.snapshot_depth_m, run.snapshot_pos):
+            disp = pos - p0
+            disp[:, :2] -= np.round(disp[:, :2] / cell) * cell
+            name = f"rep{rep}_{1e3 * depth:+06.1f}mm.vtu"
+            vtk.write_particles(folder / name, pos, run.radius, displacement=disp)
+            t = (depth - run.snapshot_depth_m[0]) / spec.speed
+            entries.append((t, folder / name, rep))
+    if entries:
+        vtk.write_series(folder / "series.pvd", entries)
 
 
 def _is_asabe(spec: PenetrationSpec) -> bool:

@@ -1,4 +1,5 @@
-"""The angle-of-repose test's files: summary.json and repose.png (the heap and its profile)."""
+"""The angle-of-repose test's files: summary.json, repose.png (the heap and its profile) and
+heap.vtu (the heap's particles, for ParaView)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxregolith import __version__
+from jaxregolith.io import vtk
 from jaxregolith.scenes.repose import ReposeResult, ReposeSpec
 from jaxregolith.scenes.workflow import git_commit, json_default
 
@@ -31,6 +33,7 @@ def write_repose_outputs(out, spec: ReposeSpec, result: ReposeResult, command=No
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
     _plot(out / "repose.png", result)
+    vtk.write_particles(out / "heap.vtu", result.pos, result.radius)
     return summary
 
 

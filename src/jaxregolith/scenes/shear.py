@@ -35,7 +35,7 @@ normal force per particle, ``Bo = F_po / (sigma d^2)`` with EDEM's ``F_po = 1.5 
 
 **The servo.** Every ``servo_steps`` steps the platen's velocity is set to
 ``G (sigma_measured - sigma_target)``, with ``G`` from an estimate of the specimen's stiffness
-(:func:`_servo_gain`) and capped; the mean normal stress over each interval is recorded.
+(:class:`~jaxregolith.scenes.servo.PlatenServo`) and capped; the mean normal stress over each interval is recorded.
 
 Each (replicate, normal stress) run starts from its replicate's pour (poured once, cached) and
 is saved when it ends: a test run again skips finished runs.
@@ -47,6 +47,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -57,13 +58,13 @@ from tqdm.auto import tqdm
 
 from jaxregolith import dem
 from jaxregolith._validate import check_range
-from jaxregolith.dem.materials import effective_moduli
 from jaxregolith.dem.plates import box_sides
 from jaxregolith.errors import InputError
 from jaxregolith.io.materials import Materials
 from jaxregolith.scenes import bed as _bed
 from jaxregolith.scenes.mohr_coulomb import Envelope, fit_envelope
 from jaxregolith.scenes.scales import get_scale, scale_materials
+from jaxregolith.scenes.servo import PlatenServo, stiffness_estimate
 
 __all__ = ["ShearSpec", "ShearRun", "ShearResult", "EXCAVATION_STRESSES_PA", "LAB_STRESSES_PA",
            "run_shear", "prepare_specimen", "shear_once", "bond_number"]
@@ -273,6 +274,7 @@ class ShearRun:
       inertial_number: of the shear. solid_fraction: after consolidation (platen height).
       bulk_density_kg_m3: particle density x that solid fraction. steps, wall_s.
       servo_error_rel: largest |sigma - target| / target of the shear's records.
+      final_pos: [N, 3] the particles at the end of the shear [m] (for the VTK snapshot).
     """
 
     normal_stress_Pa: float
@@ -290,57 +292,12 @@ class ShearRun:
     wall_s: float
     servo_error_rel: float
     info: dict = field(default_factory=dict)
-
-
-class _Servo:
-    """The platen's controller, updated every servo interval from the mean normal stress of the
-    last one: first an approach at a constant speed until the stress reaches half the target
-    (the platen starts above the rough top of the specimen), then proportional control,
-    ``v = (sigma - target) / (2 k dt_servo)`` -- half of the step that would remove the error
-    in one interval for a specimen of stiffness ``k`` = d sigma / d(-z) [Pa/m], estimated from
-    each interval's move and stress change (a secant, blended geometrically and limited to a
-    factor of two per update), starting from the effective-medium estimate
-    ``(E*^2 sigma)^(1/3) / H`` (Hertzian contacts under the confining stress) -- and capped."""
-
-    def __init__(self, target, k0, dt_servo, v_approach, v_cap):
-        self.target, self.k, self.dt = target, k0, dt_servo
-        self.v_approach, self.v_cap = v_approach, v_cap
-        self.engaged = False
-        self.prev = None
-        self.integral = 0.0
-
-    def velocity(self, z, sig) -> float:
-        if self.prev is not None:
-            z0, s0 = self.prev
-            dz, ds = z - z0, sig - s0
-            if abs(ds) > 0.02 * self.target and dz != 0.0 and -ds / dz > 0.0:
-                k_meas = -ds / dz
-                self.k = float(np.clip(math.sqrt(self.k * k_meas), 0.5 * self.k, 2.0 * self.k))
-        self.prev = (z, sig)
-        if not self.engaged:
-            if sig < 0.5 * self.target:
-                return -self.v_approach
-            self.engaged = True
-        e = sig - self.target
-        gain = 1.0 / (2.0 * self.k * self.dt)
-        v = (e + 0.1 * (self.integral + e)) * gain
-        if abs(v) < self.v_cap:  # anti-windup: no integration while the platen is at its cap
-            self.integral += e
-        return float(np.clip(v, -self.v_cap, self.v_cap))
-
-
-def _stiffness_estimate(spec: ShearSpec, sigma: float, height: float) -> float:
-    """d sigma / d(-z) [Pa/m] of the specimen, to start the servo: (E*^2 sigma)^(1/3) / H."""
-    p = spec.mats.to_params()
-    e_star, _ = effective_moduli(p.particle, p.particle)
-    return (float(e_star) ** 2 * sigma) ** (1.0 / 3.0) / height
+    final_pos: np.ndarray | None = None
 
 
 def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, dtype=None,
                record_state=None) -> ShearRun:
     """Consolidate the specimen at ``sigma`` [Pa] and shear it (module docstring)."""
-    import time
-
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
     t_wall = time.perf_counter()
     s, d_max, width, height = _geometry(spec)
@@ -358,7 +315,7 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
     n_servo = spec.servo_steps
     d_mean = 2 * get_scale(spec.scale).radius_mean
     speed = spec.inertial_number * BAND_D * math.sqrt(sigma / rho)
-    servo = _Servo(sigma, _stiffness_estimate(spec, sigma, height), n_servo * dt,
+    servo = PlatenServo(sigma, stiffness_estimate(spec.mats, sigma, height), n_servo * dt,
                    v_approach=d_mean / 0.2, v_cap=d_mean / 0.1)
 
     top_particle = float(np.max(sp.pos[:, 2] + sp.radius))
@@ -442,8 +399,10 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
         info={"dt_s": dt, "consolidation_s": consolidation_s, "consolidated": consolidated,
               "servo_stiffness_Pa_m": servo.k,
               "particles": int(sp.pos.shape[0]), "box_width_m": width,
+              "shear_plane_z_m": h_half,
               "specimen_height_m": float(z_shear0), "servo_steps": n_servo,
-              "servo_error_rel_mean": float(np.mean(np.abs(sig_rec - sigma)) / sigma)})
+              "servo_error_rel_mean": float(np.mean(np.abs(sig_rec - sigma)) / sigma)},
+        final_pos=np.asarray(state.particles.pos))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -471,7 +430,7 @@ def _run_path(out: Path, spec: ShearSpec, rep: int, sigma: float) -> Path:
 def _save_run(path: Path, run: ShearRun):
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {k: v for k, v in asdict(run).items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in asdict(run).items() if not isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in asdict(run).items() if not isinstance(v, np.ndarray) and v is not None}
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
     os.replace(tmp, path)

@@ -6,6 +6,8 @@
   stress, the Bond number, the inertial number, the solid fraction and bulk density after
   consolidation, the servo's largest relative error;
 * ``shear.png``: the curves and the Mohr--Coulomb lines, with Table 3 beside them;
+* ``snapshots/rep<k>_<sigma>Pa.vtu``: each run's particles at the end of the shear, with the
+  half of the box each is in (``upper``), for ParaView;
 * ``summary.json``: the envelopes (``cohesion_Pa``, ``cohesion_se_Pa``, ``friction_angle_deg``,
   ``friction_angle_se_deg``, ``r2``; ``residual_*``), with ``*_mean`` and ``*_std`` over the
   replicates' own fits when there are several, and the run's provenance and materials.
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxregolith import __version__
+from jaxregolith.io import vtk
 from jaxregolith.params import read_table
 from jaxregolith.scenes.shear import ShearResult, bond_number
 from jaxregolith.scenes.workflow import git_commit, json_default
@@ -80,6 +83,13 @@ def write_shear_outputs(out, result: ShearResult, command=None, wall_s=None) -> 
                         run.solid_fraction, run.bulk_density_kg_m3, run.servo_error_rel,
                         run.steps, run.wall_s])
     _plot(out / "shear.png", result)
+    for rep, row in enumerate(result.runs):
+        for run in row:
+            if run.final_pos is not None:
+                (out / "snapshots").mkdir(exist_ok=True)
+                vtk.write_particles(out / "snapshots" / f"rep{rep}_{run.normal_stress_Pa:g}Pa.vtu",
+                                    run.final_pos, result.specimens[rep].radius,
+                                    upper=run.final_pos[:, 2] > run.info["shear_plane_z_m"])
     sig = list(spec.normal_stresses)
     summary = {
         **_envelope_stats(result),
