@@ -159,22 +159,23 @@ def test_culling_freezes_only_soil_the_dig_leaves_at_rest(scene, culled, full, b
         np.max(moved_full[band]) / d, np.max(moved_full[far]) / d)
 
 
-def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, tmp_path):
+def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, culled, tmp_path):
     """The scoop and floor tested only against listed particles (the cpu and paper scales'
-    default) give the same torque as testing every particle, up to round-off that the bed's
-    chaos amplifies (1e-13 in the first sample, 1e-7 by the fourth, measured); a particle
-    missed by a list would change a sample at order one."""
+    default) give the same torque as testing every particle (the tiny scene's own default:
+    the ``culled`` sweep's first samples), up to round-off that the bed's chaos amplifies
+    (1e-13 in the first sample, 1e-7 by the fourth, measured); a particle missed by a list
+    would change a sample at order one."""
     from dataclasses import replace
 
     n = 2
     lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
-                         checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
-    every = run_sweep(scene, bed, stop_after_samples=n, checkpoint_dir=tmp_path / "every",
-                         checkpoint_every_s=1e9)
-    assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in every.info
+                      checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
+    assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in culled.info
     assert lists.info["wall_list_mean"] < lists.mobile
-    np.testing.assert_allclose(lists.torque_Nm, every.torque_Nm, rtol=1e-4,
-                               atol=1e-4 * np.max(np.abs(every.torque_Nm)))
+    every = np.asarray(culled.torque_Nm)[: len(lists.torque_Nm)]
+    assert len(lists.torque_Nm) >= n
+    np.testing.assert_allclose(lists.torque_Nm, every, rtol=1e-4,
+                               atol=1e-4 * np.max(np.abs(every)))
 
 
 ARGS = ["dem", "excavate", "--entry-angle", "10", "--bulk-density", "1524", "--gravity", "earth",

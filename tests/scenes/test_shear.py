@@ -173,3 +173,23 @@ def test_files_and_resume(tested, monkeypatch, capsys):
     assert (again.peak.cohesion_Pa, again.peak.friction_angle_deg) == (
         result.peak.cohesion_Pa, result.peak.friction_angle_deg)
     np.testing.assert_array_equal(again.runs[0][1].shear_stress_Pa, result.runs[0][1].shear_stress_Pa)
+
+
+def test_replicate_statistics_cover_every_scalar(tested, tmp_path):
+    """With two replicates every scalar is also given as *_mean, *_std and the per-replicate
+    list (two copies of the tiny test: the means are its values, the spreads zero)."""
+    from dataclasses import replace as dc_replace
+
+    from jaxregolith.scenes.shear_files import write_shear_outputs
+
+    _, result, _ = tested
+    twice = dc_replace(result, runs=[result.runs[0]] * 2,
+                       per_replicate=[result.per_replicate[0]] * 2,
+                       specimens=[result.specimens[0]] * 2)
+    s = write_shear_outputs(tmp_path, twice, command="test")
+    for key in ("cohesion_Pa", "friction_angle_deg", "r2", "residual_cohesion_Pa",
+                "residual_friction_angle_deg", "solid_fraction", "inertial_number_max"):
+        assert s[f"{key}_std"] == 0.0 and len(s[f"{key}_replicates"]) == 2
+    assert s["cohesion_Pa_mean"] == pytest.approx(result.per_replicate[0][0].cohesion_Pa, rel=1e-12)
+    assert s["peak_shear_stresses_Pa_mean"] == [r.peak_Pa for r in result.runs[0]]
+    assert s["peak_shear_stresses_Pa_std"] == [0.0, 0.0]

@@ -44,12 +44,24 @@ def _envelope_stats(result: ShearResult) -> dict:
     out.update(result.peak.as_dict())
     out.update(result.residual.as_dict("residual_"))
     if len(result.per_replicate) > 1:
+        # every scalar of one replicate's test, over the replicates' own fits and runs
+        per = {}
         for name, idx in (("", 0), ("residual_", 1)):
-            for key in ("cohesion_Pa", "friction_angle_deg"):
-                vals = [getattr(pr[idx], key) for pr in result.per_replicate]
-                out[f"{name}{key}_mean"] = float(np.mean(vals))
-                out[f"{name}{key}_std"] = float(np.std(vals, ddof=1))
-                out[f"{name}{key}_replicates"] = vals
+            for key in ("cohesion_Pa", "cohesion_se_Pa", "friction_angle_deg",
+                        "friction_angle_se_deg", "r2"):
+                per[f"{name}{key}"] = [getattr(pr[idx], key) for pr in result.per_replicate]
+        per["solid_fraction"] = [sp.solid_fraction for sp in result.specimens]
+        per["inertial_number_max"] = [max(r.inertial_number for r in row) for row in result.runs]
+        per["servo_error_rel_max"] = [max(r.servo_error_rel for r in row) for row in result.runs]
+        for key, vals in per.items():
+            out[f"{key}_mean"] = float(np.mean(vals))
+            out[f"{key}_std"] = float(np.std(vals, ddof=1))
+            out[f"{key}_replicates"] = [float(v) for v in vals]
+        for key, attr in (("peak_shear_stresses_Pa", "peak_Pa"),
+                          ("residual_shear_stresses_Pa", "residual_Pa")):
+            table = np.array([[getattr(r, attr) for r in row] for row in result.runs])
+            out[f"{key}_mean"] = table.mean(axis=0).tolist()   # one per normal stress
+            out[f"{key}_std"] = table.std(axis=0, ddof=1).tolist()
     return out
 
 
