@@ -348,6 +348,21 @@ DEM_REPOSE = [
     (["--out", "{d}/r", "--rolling-friction=-1"], "--rolling-friction -1 is outside"),
 ]
 
+DEM_PENETRATE = [
+    (["--state", "medium", "--out", "{d}/p", "--speed", "0"], "--speed 0 is outside"),
+    (["--bulk-density", "1350", "--out", "{d}/p", "--cone-angle", "200"], "--cone-angle 200 is outside"),
+    (["--state", "medium", "--out", "{d}/p", "--cone-diameter", "nan"], "--cone-diameter nan is outside"),
+    (["--state", "medium", "--out", "{d}/p", "--shaft-diameter", "0.03"], "--shaft-diameter 0.03 is outside"),
+    (["--state", "medium", "--out", "{d}/p", "--max-depth=-0.1"], "--max-depth -0.1 is outside"),
+    (["--state", "medium", "--out", "{d}/p", "--cell-width", "1"], "--cell-width 1 is outside"),
+    (["--bulk-density", "90", "--out", "{d}/p"], "--bulk-density 90 is outside"),
+    (["--state", "solid", "--out", "{d}/p"], "argument --state: invalid choice"),
+    (["--state", "medium", "--out", "{d}/p", "--gravity", "mars"], "gravity 'mars'"),
+    (["--state", "medium", "--out", "{d}/p", "--replicates", "0"], "--replicates 0: must be >= 1"),
+    (["--state", "medium", "--out", "{good}"], "exists and is not a directory"),
+    (["--out", "{d}/p"], "one of the arguments --bulk-density --state is required"),
+]
+
 DEM_STUDY = [
     (["--digging-angles", "100", "--out", "{d}/s"], "--digging-angles: 100 deg is outside [2, 90]"),
     (["--digging-angles", "50,abc", "--out", "{d}/s"], "must be a comma-separated list of numbers"),
@@ -389,6 +404,13 @@ def test_dem_materials_rejects(argv, needle, inputs, capsys):
 def test_dem_shear_rejects(argv, needle, inputs, capsys):
     line = check_bad_input(["dem", "shear", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
                            prefix="jaxregolith dem shear: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_PENETRATE, ids=_ids)
+def test_dem_penetrate_rejects(argv, needle, inputs, capsys):
+    line = check_bad_input(["dem", "penetrate", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+                           prefix="jaxregolith dem penetrate: error:")
     assert needle.format(**inputs) in line
 
 

@@ -1,6 +1,6 @@
 """The virtual cone penetration test on a tiny bed: zero force before contact, resistance rising
 with depth, the floor carrying the cone's load (a quasi-static balance), resume bit for bit, the
-files and the bad inputs."""
+files and the bad specs (the command line's bad inputs: tests/test_bad_inputs.py)."""
 
 import json
 import math
@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from jaxregolith.cli import main
 from jaxregolith.dem.revolved import cone_penetrometer, cone_tip
 from jaxregolith.errors import InputError
 from jaxregolith.scenes import penetration as pen
@@ -117,17 +116,3 @@ def test_a_bed_too_shallow_for_the_depth_is_refused(bed):
 
     with pytest.raises(InputError, match="max_depth"):
         pen.penetrate_once(replace(SPEC, max_depth=0.03), bed)
-
-
-@pytest.mark.parametrize("args,msg", [
-    (["--bulk-density", "1350", "--speed", "0"], "--speed"),
-    (["--state", "medium", "--cone-angle", "200"], "--cone-angle"),
-    (["--state", "medium", "--gravity", "mars"], "gravity"),
-    (["--state", "medium", "--replicates", "0"], "--replicates"),
-])
-def test_cli_bad_inputs_exit_2_with_one_line(args, msg, tmp_path, capsys):
-    out = tmp_path / "o"
-    rc = main(["dem", "penetrate", *args, "--out", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and msg in err and len(err.splitlines()) == 1
-    assert not out.exists()
