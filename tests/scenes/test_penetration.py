@@ -77,6 +77,7 @@ def test_files(run, tmp_path):
     assert s["depths_m"] == [0.0]                         # Table 4's depths down to 15 mm
     assert s["resistance_kPa"] == run.at_depths([0.0])
     assert s["resistance_kPa_std"] == [0.0]
+    assert s["runs_wall_s"] == pytest.approx(2 * run.wall_s, rel=1e-12)
     assert s["table4"] == table4() and s["penetrometer"]["standard"] == "custom"
     rows = (tmp_path / "penetration.csv").read_text().splitlines()
     assert rows[1] == "replicate,depth_m,resistance_kPa,shaft_force_N,floor_force_N"

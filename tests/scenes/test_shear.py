@@ -149,6 +149,7 @@ def test_files_and_resume(tested, monkeypatch, capsys):
                 "materials", "seed", "commit"):
         assert key in summary
     assert summary["normal_stresses_Pa"] == [300.0, 1000.0]
+    assert summary["runs_wall_s"] == pytest.approx(sum(r.wall_s for r in result.runs[0]), rel=1e-12)
     # Bo = 1.5 pi Gamma R* / (sigma d^2): inversely proportional to the normal stress
     from jaxregolith.scenes.scales import get_scale
 

@@ -60,6 +60,9 @@ def write_penetration_outputs(out, spec: PenetrationSpec, runs: list, command=No
         "particles": runs[0].particles,
         "steps": int(sum(r.steps for r in runs)),
         "wall_s": float(wall_s if wall_s is not None else sum(r.wall_s for r in runs)),
+        # a resumed test: this command's time above, every run's own (in whichever session
+        # computed it) here
+        "runs_wall_s": float(sum(r.wall_s for r in runs)),
         "replicates": len(runs),
         "seed": spec.seed, "seeds": [spec.seed + k for k in range(len(runs))],
         "bulk_density_kg_m3": spec.bulk_density,

@@ -119,6 +119,9 @@ def write_shear_outputs(out, result: ShearResult, command=None, wall_s=None) -> 
         "particles": int(result.specimens[0].pos.shape[0]),
         "steps": int(sum(r.steps for _, r in runs)),
         "wall_s": float(wall_s if wall_s is not None else sum(r.wall_s for _, r in runs)),
+        # a resumed test: this command's time above, every run's own (in whichever session
+        # computed it) here
+        "runs_wall_s": float(sum(r.wall_s for _, r in runs)),
         "replicates": len(result.runs),
         "seed": spec.seed, "seeds": [spec.seed + k for k in range(len(result.runs))],
         "scale": spec.scale, "box_width_m": runs[0][1].info["box_width_m"],
