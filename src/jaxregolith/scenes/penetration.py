@@ -64,6 +64,9 @@ TABLE4_DEPTHS_M = (0.0, 0.025, 0.05, 0.075, 0.1, 0.125)
 #: push speed [m/s].
 ASABE_CONE = {"base_diameter": 20.27e-3, "cone_angle_deg": 30.0, "shaft_diameter": 15.88e-3,
               "speed": 0.03}
+#: The pour's time limit [s]: a 20 cm bed falls from a lattice twice as high and settles
+#: slower than the excavation's (a 4-cone cell measured still 5.6 cm/s at 1.5 s).
+POUR_MAX_TIME = 4.0
 #: Gravity of the pour and the test [m/s^2] (Table 4 is a ground test: Table 1's Earth).
 EARTH = gravity_preset("earth")
 
@@ -167,7 +170,7 @@ def prepare_bed(spec: PenetrationSpec, replicate: int = 0, cache_dir=None, progr
         params = spec.mats.to_params(gravity=(0.0, 0.0, -spec.gravity), dtype=dtype)
         b = _bed.pour(bspec, params, rolling=spec.rolling,
                       cohesion=spec.mats.cohesion_law(spec.cohesion), dt_fraction=s.dt_fraction,
-                      dtype=dtype, progress=progress, presize=True)
+                      dtype=dtype, progress=progress, presize=True, max_time=POUR_MAX_TIME)
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".tmp.npz")
@@ -230,9 +233,11 @@ def _checkpoint_path(out, spec, rep) -> Path | None:
 def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
                    checkpoint_mm: float = 5.0, stop_after_mm: float | None = None,
                    progress=False, dtype=None) -> PenetrationRun | None:
-    """Push the cone into ``bed`` from just above its highest sphere to ``max_depth``. ``checkpoint``: a file the running state is saved to every
-    ``checkpoint_mm`` of travel (and resumed from); ``stop_after_mm``: stop after that much
-    travel with the checkpoint saved and return None (a long run in parts)."""
+    """Push the cone into ``bed`` from just above its highest sphere to ``max_depth``.
+
+    ``checkpoint``: a file the running state is saved to every ``checkpoint_mm`` of travel (and
+    resumed from); ``stop_after_mm``: stop after that much travel with the checkpoint saved and
+    return None (a long run in parts)."""
     spec.validate()
     clearance = bed.surface_z - spec.max_depth - spec.cone_height
     if clearance < spec.d_max:
@@ -319,13 +324,7 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
     depth = surface - (tip + spec.cone_height)
     fz, shaft, floor = (np.asarray(rec[k]) for k in ("fz", "shaft", "floor"))
     pos = np.asarray(state.particles.pos)
-    disp = pos - pos0
-    disp[:, :2] -= np.round(disp[:, :2] / np.array([bed.length, bed.width])) * np.array(
-        [bed.length, bed.width])
-    dn = np.linalg.norm(disp, axis=1) / (2 * get_scale(spec.scale).radius_mean)
-    near_floor = pos0[:, 2] < d_max
-    rel = np.abs(pos0[:, :2] - np.array(axis))
-    at_edge = np.any(rel > 0.5 * np.array([bed.length, bed.width]) - d_max, axis=1)
+    floor_disp, edge_disp = _boundary_displacements(pos0, pos, bed, axis, spec)
     deep = depth > 0.5 * spec.max_depth
     load = fz[deep] + shaft[deep]
     share = float(np.mean(floor[deep]) / np.mean(load)) if deep.any() and np.mean(load) > 0 \
@@ -335,12 +334,23 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
         particles=int(pos.shape[0]), steps=n_records * per_record,
         wall_s=time.perf_counter() - t_wall, solid_fraction=bed.solid_fraction,
         particle_density=bed.particle_density,
-        floor_displacement_d=float(np.percentile(dn[near_floor], 95)) if near_floor.any()
-        else float("nan"),
-        edge_displacement_d=float(np.percentile(dn[at_edge], 95)) if at_edge.any()
-        else float("nan"),
+        floor_displacement_d=floor_disp, edge_displacement_d=edge_disp,
         floor_load_share=share, snapshot_depth_m=np.asarray(rec["snap_depth"]),
         snapshot_pos=np.stack(rec["snap_pos"]), radius=np.asarray(bed.radius))
+
+
+def _boundary_displacements(pos0, pos, bed: _bed.Bed, axis, spec: PenetrationSpec):
+    """The 95th-percentile displacement [mean diameters] of the particles that started within
+    one largest diameter of the floor, and of those at the cell's edge (within one largest
+    diameter of half a cell from the axis along x or y): the floor and wall effect."""
+    cell = np.array([bed.length, bed.width])
+    disp = pos - pos0
+    disp[:, :2] -= np.round(disp[:, :2] / cell) * cell          # periodic images taken back
+    dn = np.linalg.norm(disp, axis=1) / (2 * get_scale(spec.scale).radius_mean)
+    near_floor = pos0[:, 2] < spec.d_max
+    at_edge = np.any(np.abs(pos0[:, :2] - np.array(axis)) > 0.5 * cell - spec.d_max, axis=1)
+    return tuple(float(np.percentile(dn[m], 95)) if m.any() else float("nan")
+                 for m in (near_floor, at_edge))
 
 
 def _save_run(path: Path, run: PenetrationRun) -> None:
