@@ -6,9 +6,8 @@ execute the notebook in quick mode (``JAXREGOLITH_QUICK=1``), which reads only s
 
 from __future__ import annotations
 
-from pathlib import Path
 
-import nbformat
+from notebook_cells import write_notebook
 
 CELLS = [
     ("markdown", """# DEM virtual tests against the analytic model
@@ -136,14 +135,7 @@ print(res.report())"""),
 
 
 def main() -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
-    for kind, src in CELLS:
-        cell = nbformat.v4.new_markdown_cell(src) if kind == "markdown" else nbformat.v4.new_code_cell(src)
-        nb.cells.append(cell)
-    out = Path(__file__).resolve().parents[1] / "notebooks" / "02_dem_vs_model.ipynb"
-    nbformat.write(nb, out)
-    print(f"wrote {out}")
+    write_notebook(CELLS, "02_dem_vs_model.ipynb")
 
 
 if __name__ == "__main__":

@@ -6,9 +6,8 @@ execute the notebook in quick mode (``JAXREGOLITH_QUICK=1``), which reads only s
 
 from __future__ import annotations
 
-from pathlib import Path
 
-import nbformat
+from notebook_cells import write_notebook
 
 CELLS = [
     ("markdown", """# The DEM soil in the virtual laboratory
@@ -130,14 +129,7 @@ command line calls."""),
 
 
 def main() -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
-    for kind, src in CELLS:
-        cell = nbformat.v4.new_markdown_cell(src) if kind == "markdown" else nbformat.v4.new_code_cell(src)
-        nb.cells.append(cell)
-    out = Path(__file__).resolve().parents[1] / "notebooks" / "03_virtual_lab.ipynb"
-    nbformat.write(nb, out)
-    print(f"wrote {out}")
+    write_notebook(CELLS, "03_virtual_lab.ipynb")
 
 
 if __name__ == "__main__":

@@ -5,21 +5,26 @@ from pathlib import Path
 
 import pytest
 
-NB = Path(__file__).resolve().parents[2] / "notebooks" / "02_dem_vs_model.ipynb"
+NOTEBOOKS = Path(__file__).resolve().parents[2] / "notebooks"
 
 
-def test_notebook_runs_in_quick_mode(monkeypatch):
+def _run_quick(name, monkeypatch) -> str:
+    """Execute a notebook in quick mode (JAXREGOLITH_QUICK=1) in its folder; its printed text."""
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     monkeypatch.setenv("JAXREGOLITH_QUICK", "1")
-    src = str(Path(__file__).resolve().parents[2] / "src")
+    src = str(NOTEBOOKS.parent / "src")
     monkeypatch.setenv("PYTHONPATH", src + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    nb = nbformat.read(NB, as_version=4)
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(NB.parent)}})
+                                     resources={"metadata": {"path": str(NOTEBOOKS)}})
     client.execute()
-    out = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
-                  for o in c.get("outputs", []))
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+
+
+def test_notebook_runs_in_quick_mode(monkeypatch):
+    out = _run_quick("02_dem_vs_model.ipynb", monkeypatch)
     assert "quick mode" in out
     assert "lunar" in out or "virtual test curves" in out
 
@@ -27,18 +32,7 @@ def test_notebook_runs_in_quick_mode(monkeypatch):
 def test_virtual_lab_notebook_runs_in_quick_mode(monkeypatch):
     """notebooks/03_virtual_lab.ipynb reads the shipped lab results: the envelopes beside
     Table 3 and the penetration beside Table 4 are printed."""
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    monkeypatch.setenv("JAXREGOLITH_QUICK", "1")
-    src = str(Path(__file__).resolve().parents[2] / "src")
-    monkeypatch.setenv("PYTHONPATH", src + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    path = NB.parent / "03_virtual_lab.ipynb"
-    nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(path.parent)}})
-    client.execute()
-    out = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
-                  for o in c.get("outputs", []))
+    out = _run_quick("03_virtual_lab.ipynb", monkeypatch)
     assert "quick mode" in out and "medium" in out
     assert "Table 3 (c, phi)" in out and "Table 4 medium" in out
     assert "angle of repose" in out
