@@ -61,13 +61,7 @@ def register(dem_subparsers) -> None:
                    help="the shear's inertial number, which sets the speed (default 1e-3)")
     p.add_argument("--travel", type=float, default=0.15, metavar="FRACTION",
                    help="shear displacement over the box width (default 0.15)")
-    p.add_argument("--replicates", type=int, default=1, metavar="N",
-                   help="pours from N seeds (--seed, --seed + 1, ...); every scalar is also "
-                        "given as *_mean and *_std (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_materials_options(p)
+    _add_run_options(p, "every scalar is also given as *_mean and *_std")
     p.set_defaults(func=_shear)
 
     c = dem_subparsers.add_parser(
@@ -99,13 +93,7 @@ def register(dem_subparsers) -> None:
                    help="the periodic bed's width in cone base diameters (default 6)")
     c.add_argument("--gravity", default="earth", metavar="earth|moon|M_S2",
                    help="gravity of the pour and the test (default earth: Table 4 is a ground test)")
-    c.add_argument("--replicates", type=int, default=1, metavar="N",
-                   help="pours from N seeds (--seed, --seed + 1, ...); the summary gives the "
-                        "mean and the standard deviation (default 1)")
-    c.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
-    c.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    c.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_materials_options(c)
+    _add_run_options(c, "the summary gives the mean and the standard deviation")
     c.set_defaults(func=_penetrate)
 
     r = dem_subparsers.add_parser(
@@ -130,6 +118,17 @@ def register(dem_subparsers) -> None:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_materials_options(r)
     r.set_defaults(func=_repose)
+
+
+def _add_run_options(p, replicates_say: str) -> None:
+    """Replicates, seed, output folder, progress bars and the materials options."""
+    p.add_argument("--replicates", type=int, default=1, metavar="N",
+                   help=f"pours from N seeds (--seed, --seed + 1, ...); {replicates_say} "
+                        "(default 1)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_materials_options(p)
 
 
 def _add_density(p, what: str) -> None:
