@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import ast
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import jax
 import jax.numpy as jnp
@@ -216,6 +216,12 @@ class Bed:
     @property
     def n(self) -> int:
         return int(self.pos.shape[0])
+
+    def at_bulk_density(self, bulk_density: float) -> "Bed":
+        """The paper's method: the same spheres in the same places, the particle density set to
+        ``bulk_density`` / the solid fraction [kg/m^3]."""
+        return replace(self, particle_density=bulk_density / self.solid_fraction,
+                       bulk_density=float(bulk_density))
 
     def summary(self) -> dict:
         return {"particles": self.n, "particle_density_kg_m3": self.particle_density,

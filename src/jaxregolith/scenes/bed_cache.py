@@ -11,7 +11,6 @@ study.
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 from pathlib import Path
 
 from jaxregolith.scenes import bed as _bed
@@ -51,7 +50,4 @@ def prepare_bed(scene: ExcavationScene, cache_dir=None, progress: bool = False) 
 def _with_bulk(scene: ExcavationScene, b: _bed.Bed) -> _bed.Bed:
     """The bed at the scene's bulk density (``method="paper"``: the particle density set to
     bulk density / solid fraction, the geometry kept)."""
-    if scene.bed.method == "paper":
-        rho_p = scene.bulk_density / b.solid_fraction
-        return replace(b, particle_density=rho_p, bulk_density=scene.bulk_density)
-    return b
+    return b.at_bulk_density(scene.bulk_density) if scene.bed.method == "paper" else b

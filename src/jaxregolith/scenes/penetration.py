@@ -37,7 +37,7 @@ import math
 import os
 import pickle
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -176,9 +176,7 @@ def prepare_bed(spec: PenetrationSpec, replicate: int = 0, cache_dir=None, progr
             tmp = path.with_suffix(".tmp.npz")
             b.save(tmp)
             os.replace(tmp, path)
-    # the paper's method: the packing kept, the particle density set
-    rho_p = spec.bulk_density / b.solid_fraction
-    return replace(b, particle_density=rho_p, bulk_density=spec.bulk_density)
+    return b.at_bulk_density(spec.bulk_density)  # the paper's method
 
 
 @dataclass
