@@ -78,21 +78,23 @@ def check_out_dir(out) -> Path:
 def run_one(entry_angle_deg, bulk_density, gravity, scale, out, *, method="paper",
             cull_margin_d: float | None = ex.DEFAULT_CULL_MARGIN_D, seed=0, progress=True,
             bed_entry_angle_deg=None, command=None, bed_cache=None, snapshots=True,
-            checkpoint_every_samples: int = 5, materials=None) -> dict:
+            checkpoint_every_samples: int = 5, materials=None, scene_overrides=None) -> dict:
     """Run one sweep and write every output into ``out``; returns the summary dict.
 
     ``cull_margin_d``: culling margin in mean diameters (default
     :data:`~.excavation.DEFAULT_CULL_MARGIN_D`, as :func:`~.excavation.make_scene`; None:
     every particle simulated). ``bed_cache``: folder of cached beds (default
     ``out/checkpoint``). ``materials``: a :class:`~jaxregolith.io.materials.Materials`
-    (default: Table 5 at the scale). Inputs are checked before ``out`` is created.
+    (default: Table 5 at the scale). ``scene_overrides``: more
+    :class:`~.excavation.ExcavationScene` fields (``make_scene``'s ``overrides``; a scene
+    file's angular speed and time step). Inputs are checked before ``out`` is created.
     """
     t_all = time.perf_counter()
     out = check_out_dir(out)
     git_commit()  # the commit this process's code came from, before the checkout can move
     scene = ex.make_scene(entry_angle_deg, bulk_density, gravity, scale, method=method, seed=seed,
                           bed_entry_angle_deg=bed_entry_angle_deg, cull_margin_d=cull_margin_d,
-                          materials=materials)
+                          materials=materials, **(scene_overrides or {}))
     out.mkdir(parents=True, exist_ok=True)
     ckpt = out / "checkpoint"
     bed = prepare_bed(scene, cache_dir=bed_cache or ckpt, progress=progress)
