@@ -1,0 +1,454 @@
+"""Scenes as files: one TOML file says everything a run of a DEM command needs.
+
+``jaxregolith dem run SCENE.toml --out DIR`` runs it and writes the files of the command it
+stands for; ``dem excavate|shear|penetrate|repose ... --write-scene FILE`` writes the scene its
+options describe, running nothing. Both build a :class:`~.scene_run.SceneSpec` that
+:func:`~.scene_run.run_scene` runs: one path, so a file and its options run the same thing.
+
+TOML (``tomllib``; written with ``tomli-w``), SI units with the unit in the key's name, degrees
+(radians inside). An unknown key (the nearest valid one suggested), a wrong type, a missing
+required key or a value out of range (the library's own checks: ``make_scene``, the lab specs'
+``validate``) is an :class:`~jaxregolith.errors.InputError` naming the file and the dotted key.
+Top-level keys go above the first ``[table]`` (TOML puts a key below a header into that table).
+
+Every kind: ``schema = 1`` (optional, the only schema so far), ``kind`` (required:
+``excavation``, ``shear``, ``penetration``, ``repose``), ``scale = "cpu"`` (``cpu``, ``paper``,
+``tiny``: :mod:`.scales`), ``materials`` (a materials file's path relative to the scene file,
+or an inline ``[materials]`` table, in :mod:`jaxregolith.io.materials`'s schema; default
+Table 5 at the scale). Gravity, where a kind has it: ``gravity = "earth"`` or ``"moon"``
+(Table 1: 9.8, 1.633 m/s^2), or a number as ``gravity_m_s2`` (not both; default Earth).
+
+``kind = "excavation"`` (``dem excavate``; :class:`~.scene_run.ExcavationCase`)::
+
+    dt_fraction = 0.3            # time step / smallest particle's Rayleigh time, (0, 0.4];
+                                 #   default the scale's (paper 0.2, cpu 0.3, tiny 0.25)
+    [bed]
+    bulk_density_kg_m3 = 1524.0  # required, [500, 3000] (Table 6: 1314, 1524, 1787)
+    method = "paper"             # paper (particle density set, packing kept) | compaction
+    seed = 0                     # the pour's random seed (integer)
+    sized_for_entry_angle_deg = 35.0  # optional: a bed sized for a larger entry angle
+    length_m = 0.3               # recorded, not chosen: the bed's size and particle size
+    width_m = 0.1                #   follow from the scale and the entry angle; a value other
+    height_m = 0.075             #   than the scene's is an error (omit them, or keep what
+    mean_diameter_m = 0.003      #   --write-scene wrote)
+    [tool]
+    type = "paper_shovel"        # the only tool
+    width_m = 0.04               # recorded: Table 1's shovel (shovel.paper_dimensions) and its
+    length_m = 0.145             #   0.05 m pushing plate; other values are an error, only the
+    radius_m = 0.205             #   paper's shovel is supported
+    push_height_m = 0.05
+    [motion]
+    entry_angle_deg = 25.0       # required, alpha in [1, 45] (Table 6's digging angles
+                                 #   30/50/70 deg are the sweep 2 alpha: 15/25/35)
+    angular_speed_deg_s = 10.0   # (0, 5730]; default the scale's (10; tiny 60)
+    [culling]
+    margin_d = 5.0               # mean diameters >= 0, or "off" (every particle simulated)
+    [output]
+    checkpoint_every_samples = 5 # integer >= 1 (1-degree samples)
+    snapshots = true             # VTK snapshots at entry, middle and exit
+
+``kind = "shear"`` (``dem shear``; :class:`~.shear.ShearSpec`), the keys mirror the options:
+``bulk_density_kg_m3`` or ``state`` (``loose``/``medium``/``dense``, Table 2; one is required),
+``normal_stresses_Pa = [100.0, 300.0, 700.0, 1500.0]``, ``box_width_d = 10.0`` (largest
+diameters, [10, 100]), ``inertial_number = 0.001`` ((0, 0.01]), ``travel_fraction = 0.15``
+((0, 0.3]), ``replicates = 1``, ``seed = 0``.
+
+``kind = "penetration"`` (``dem penetrate``; :class:`~.penetration.PenetrationSpec`):
+``bulk_density_kg_m3`` or ``state`` (one required), ``max_depth_m = 0.125``,
+``cone_diameter_m = 0.02027``, ``cone_angle_deg = 30.0``, ``shaft_diameter_m = 0.01588``,
+``speed_m_s = 0.03`` (ASABE S313.3), ``cell_width_cones = 6.0``, gravity, ``replicates = 1``,
+``seed = 0``.
+
+``kind = "repose"`` (``dem repose``; :class:`~.repose.ReposeSpec`):
+``cylinder_diameter_d = 12.0`` (largest diameters, [6, 100]), ``fill_ratio = 1.5`` ([0.5, 4]),
+``lift_speed_m_s = 0.01``, gravity, ``seed = 0``.
+
+docs/scene-files.md has the same schema with examples; ``scenes/`` at the repository root
+ships Table 6's and the lab tests' scenes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import difflib
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import tomli_w
+
+from jaxregolith.errors import InputError
+from jaxregolith.io.materials import Materials, read_materials
+from jaxregolith.params import GRAVITY_PRESETS, gravity_preset
+from jaxregolith.scenes.bed import BED_METHODS
+from jaxregolith.scenes.penetration import PenetrationSpec
+from jaxregolith.scenes.repose import ReposeSpec
+from jaxregolith.scenes.scales import SCALES, scale_materials
+from jaxregolith.scenes.scene_run import (EARTH, KINDS, STATES, ExcavationCase, SceneSpec,
+                                          state_bulk_density)
+from jaxregolith.scenes.shear import ShearSpec
+
+__all__ = ["read_scene", "write_scene", "scene_from_dict", "scene_to_dict", "SCHEMA", "KEYS",
+           "TOOLS"]
+
+SCHEMA = 1
+#: Tools a scene can name (``tool.type``).
+TOOLS = ("paper_shovel",)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of the schema: its type (``number``, ``int``, ``bool``, ``str``, ``numbers``,
+    ``margin``: a number or "off", ``materials``: a path or a table, ``table``: ``sub`` holds
+    its keys), what a value must be (said in errors), and whether it is required."""
+
+    type: str
+    what: str
+    required: bool = False
+    choices: tuple = ()
+    sub: dict | None = None
+
+
+def _choice(*choices, what=None):
+    return Key("str", what or "one of " + ", ".join(f'"{c}"' for c in choices), choices=choices)
+
+
+_COMMON = {
+    "schema": Key("int", f"the schema this jaxregolith reads, {SCHEMA}"),
+    "kind": Key("str", "one of " + ", ".join(f'"{k}"' for k in KINDS), True, KINDS),
+    "scale": _choice(*SCALES),
+    "materials": Key("materials", "a materials file's path (relative to the scene file) or a "
+                                  "[materials] table"),
+}
+_GRAVITY = {
+    "gravity": _choice(*GRAVITY_PRESETS, what='"earth" or "moon" (a number goes in gravity_m_s2)'),
+    "gravity_m_s2": Key("number", "a number in m/s^2"),
+}
+_DENSITY = {"bulk_density_kg_m3": Key("number", "a number in kg/m^3"),
+            "state": _choice(*STATES, what='"loose", "medium" or "dense" (Table 2)')}
+_SEED = {"seed": Key("int", "an integer (the pour's random seed)")}
+_REPS = {"replicates": Key("int", "an integer >= 1 (pours from seed, seed + 1, ...)")}
+
+
+def _num(what):
+    return Key("number", f"a number {what}")
+
+
+def _table(**sub):
+    return Key("table", "a table of keys", sub=sub)
+
+
+#: Every kind's keys (dotted names for tables' keys: ``bed.bulk_density_kg_m3``).
+KEYS = {
+    "excavation": {
+        **_COMMON, **_GRAVITY, "dt_fraction": _num("(of the Rayleigh time)"),
+        "bed": _table(bulk_density_kg_m3=Key("number", "a number in kg/m^3", True),
+                      method=_choice(*BED_METHODS), **_SEED,
+                      sized_for_entry_angle_deg=_num("in deg"), length_m=_num("in m"),
+                      width_m=_num("in m"), height_m=_num("in m"),
+                      mean_diameter_m=_num("in m")),
+        "tool": _table(type=_choice(*TOOLS), width_m=_num("in m"), length_m=_num("in m"),
+                       radius_m=_num("in m"), push_height_m=_num("in m")),
+        "motion": _table(entry_angle_deg=Key("number", "a number in deg", True),
+                         angular_speed_deg_s=_num("in deg/s")),
+        "culling": _table(margin_d=Key("margin", 'a number of mean diameters >= 0, or "off"')),
+        "output": _table(checkpoint_every_samples=Key("int", "an integer >= 1 (samples)"),
+                         snapshots=Key("bool", "true or false")),
+    },
+    "shear": {**_COMMON, **_DENSITY, "normal_stresses_Pa": Key("numbers", "a list of numbers in Pa"),
+              "box_width_d": _num("of largest particle diameters"),
+              "inertial_number": _num(""), "travel_fraction": _num("(of the box width)"),
+              **_REPS, **_SEED},
+    "penetration": {**_COMMON, **_DENSITY, **_GRAVITY, "max_depth_m": _num("in m"),
+                    "cone_diameter_m": _num("in m"), "cone_angle_deg": _num("in deg"),
+                    "shaft_diameter_m": _num("in m"), "speed_m_s": _num("in m/s"),
+                    "cell_width_cones": _num("of cone base diameters"), **_REPS, **_SEED},
+    "repose": {**_COMMON, **_GRAVITY, "cylinder_diameter_d": _num("of largest particle diameters"),
+               "fill_ratio": _num("(fill height over the tube's diameter)"),
+               "lift_speed_m_s": _num("in m/s"), **_SEED},
+}
+
+#: The file's keys -> the spec's fields (a key left out takes the field's default: one place).
+_FIELDS = {
+    "excavation": {"scale": "scale", "bed.bulk_density_kg_m3": "bulk_density_kg_m3",
+                   "bed.method": "method", "bed.seed": "seed",
+                   "bed.sized_for_entry_angle_deg": "bed_entry_angle_deg",
+                   "motion.entry_angle_deg": "entry_angle_deg",
+                   "motion.angular_speed_deg_s": "angular_speed_deg_s",
+                   "dt_fraction": "dt_fraction", "culling.margin_d": "cull_margin_d",
+                   "output.checkpoint_every_samples": "checkpoint_every_samples",
+                   "output.snapshots": "snapshots", "gravity_m_s2": "gravity_m_s2"},
+    "shear": {"scale": "scale", "bulk_density_kg_m3": "bulk_density",
+              "normal_stresses_Pa": "normal_stresses", "box_width_d": "width_d",
+              "inertial_number": "inertial_number", "travel_fraction": "travel_fraction",
+              "seed": "seed"},
+    "penetration": {"scale": "scale", "bulk_density_kg_m3": "bulk_density",
+                    "max_depth_m": "max_depth", "cone_diameter_m": "base_diameter",
+                    "cone_angle_deg": "cone_angle_deg", "shaft_diameter_m": "shaft_diameter",
+                    "speed_m_s": "speed", "cell_width_cones": "width_cones",
+                    "gravity_m_s2": "gravity", "seed": "seed"},
+    "repose": {"scale": "scale", "cylinder_diameter_d": "cylinder_d", "fill_ratio": "fill_ratio",
+               "lift_speed_m_s": "lift_speed", "gravity_m_s2": "gravity", "seed": "seed"},
+}
+_SPECS = {"excavation": ExcavationCase, "shear": ShearSpec, "penetration": PenetrationSpec, "repose": ReposeSpec}
+#: Range errors' parameter names (``check_range``'s) -> the file's keys.
+_PARAMS = {
+    "excavation": {"entry_angle": "motion.entry_angle_deg", "bulk_density": "bed.bulk_density_kg_m3",
+                   "bed_entry_angle": "bed.sized_for_entry_angle_deg", "gravity": "gravity_m_s2",
+                   "angular_speed": "motion.angular_speed_deg_s", "dt_fraction": "dt_fraction",
+                   "cull_margin_d": "culling.margin_d",
+                   "checkpoint_every_samples": "output.checkpoint_every_samples"},
+    **{k: {**{f: key for key, f in m.items()}, "normal_stress": "normal_stresses_Pa",
+           "box_width_d": "box_width_d", "replicates": "replicates"}
+       for k, m in _FIELDS.items() if k != "excavation"},
+}
+
+
+class _Reader:
+    """Checks a parsed file against :data:`KEYS`; every error names ``source`` and the key."""
+
+    def __init__(self, source: str, kind: str):
+        self.source, self.kind = source, kind
+
+    def error(self, key, value, what) -> InputError:
+        return InputError(f"{self.source}: {key} = {value!r} is not allowed; give {what}",
+                          parameter=key, value=value, valid_range=what)
+
+    def walk(self, d: dict, schema: dict, prefix: str = "") -> dict:
+        """The file's values by dotted key, converted (floats, ints, ...)."""
+        for k in d:
+            if k not in schema:
+                raise self._unknown(prefix, k, schema)
+        out = {}
+        for k, key in schema.items():
+            name = prefix + k
+            if key.type == "table":
+                v = d.get(k, {})
+                if not isinstance(v, dict):
+                    raise self.error(name, v, "a table of keys, [" + name + "]")
+                out.update(self.walk(v, key.sub, name + "."))
+            elif k in d:
+                out[name] = self.value(name, d[k], key)
+            elif key.required:
+                raise InputError(f"{self.source}: missing key {name} ({key.what})")
+        return out
+
+    def _unknown(self, prefix, k, schema) -> InputError:
+        msg = f"{self.source}: unknown key {prefix}{k}"
+        near = difflib.get_close_matches(k, list(schema), n=1, cutoff=0.6)
+        elsewhere = [n for n in _dotted(KEYS[self.kind]) if n.rsplit(".", 1)[-1] == k]
+        if near:
+            msg += f" (did you mean {prefix}{near[0]}?)"
+        elif elsewhere and "." not in elsewhere[0]:
+            msg += (f" ({k} is a top-level key: put it above the first [table], TOML puts a key "
+                    "below a header into that table)")
+        elif elsewhere:
+            msg += f" (it belongs in [{elsewhere[0].rsplit('.', 1)[0]}]: {elsewhere[0]})"
+        else:
+            msg += f" (allowed{' in [' + prefix[:-1] + ']' if prefix else ''}: {', '.join(schema)})"
+        return InputError(f"{msg}; kind = {self.kind}")
+
+    def value(self, name, v, key: Key):
+        t = key.type
+        if t in ("number", "margin") and _is_number(v):
+            return float(v)
+        if t == "margin" and v == "off":
+            return None
+        if (t == "int" and isinstance(v, int) and not isinstance(v, bool)) or (
+                t == "bool" and isinstance(v, bool)):
+            return v
+        if t == "str" and isinstance(v, str):
+            if v in key.choices:
+                return v
+            near = difflib.get_close_matches(v, key.choices, n=1, cutoff=0.5)
+            raise self.error(name, v, key.what + (f' (did you mean "{near[0]}"?)' if near else ""))
+        if t == "numbers" and isinstance(v, list) and v and all(_is_number(x) for x in v):
+            return tuple(float(x) for x in v)
+        if t == "materials" and isinstance(v, (str, dict)):
+            return v
+        raise self.error(name, v, key.what)
+
+    @contextlib.contextmanager
+    def keys_of(self):
+        """Re-raise the library's range errors with this file's name and key."""
+        try:
+            yield
+        except InputError as exc:
+            key = _PARAMS[self.kind].get(getattr(exc, "parameter", None) or "")
+            if key is None or exc.valid_range is None:
+                raise InputError(f"{self.source}: {exc}") from None
+            hint = f" ({exc.hint})" if exc.hint else ""
+            raise InputError(f"{self.source}: {key} = {exc.value:g} is outside the valid range "
+                             f"{exc.valid_range}{hint}", parameter=key, value=exc.value,
+                             valid_range=exc.valid_range, hint=exc.hint) from None
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _dotted(schema: dict, prefix: str = ""):
+    for k, key in schema.items():
+        if key.type == "table":
+            yield from _dotted(key.sub, prefix + k + ".")
+        else:
+            yield prefix + k
+
+
+def _gravity(r: _Reader, v: dict) -> float:
+    """A preset's name or a number with its unit: two keys, so that each has one type."""
+    if "gravity" in v and "gravity_m_s2" in v:
+        raise InputError(f"{r.source}: gravity and gravity_m_s2 both given; give one")
+    if "gravity" in v:
+        return gravity_preset(v["gravity"])
+    return v.get("gravity_m_s2", EARTH)
+
+
+def _materials(r: _Reader, v: dict, base: Path, scale: str) -> Materials:
+    """The materials file's reader either way (one schema, one set of checks); a path is the
+    scene file's, so that a scene and its materials can move together."""
+    m = v.get("materials")
+    if m is None:
+        return scale_materials(scale)
+    if isinstance(m, dict):
+        return Materials.from_dict(m, source=f"{r.source} [materials]")
+    path = Path(m) if Path(m).is_absolute() else base / m
+    try:
+        return read_materials(path)
+    except InputError as exc:
+        raise InputError(f"{r.source}: materials = {m!r}: {exc}") from None
+
+
+def _excavation(r: _Reader, v: dict, base: Path) -> SceneSpec:
+    """The case, resolved as the options' is (so the two compare equal), and the recorded
+    values checked against the scene: a value the code cannot honour is an error, not ignored."""
+    v = {**v, "gravity_m_s2": _gravity(r, v)}
+    kw = {f: v[k] for k, f in _FIELDS["excavation"].items() if k in v}
+    case = ExcavationCase(**kw, materials=_materials(r, v, base, v.get("scale", "cpu")))
+    with r.keys_of():
+        case = case.resolved()
+        recorded = case.recorded()
+    for key, actual in ((f"{t}.{k}", x) for t, sub in recorded.items() for k, x in sub.items()):
+        if key in v and not math.isclose(v[key], actual, rel_tol=1e-6, abs_tol=1e-9):
+            why = ("only the paper's shovel is supported (Table 1; the 0.05 m pushing plate is "
+                   "the scenes')" if key.startswith("tool.") else "the bed's size and particles "
+                   "follow from the scale and the entry angle")
+            whose = "its" if key.startswith("tool.") else "this scene's"
+            raise InputError(f"{r.source}: {key} = {v[key]:g} m cannot be chosen: {why}, and "
+                             f"{whose} {key} is {actual!r} m; remove the key or give that value")
+    return SceneSpec(case)
+
+
+def _lab(r: _Reader, v: dict, base: Path) -> SceneSpec:
+    """The lab spec from the keys given (the others: the spec's defaults, as the options')."""
+    v = dict(v)
+    if "state" in v:
+        if "bulk_density_kg_m3" in v:
+            raise InputError(f"{r.source}: bulk_density_kg_m3 and state both given; give one")
+        v["bulk_density_kg_m3"] = state_bulk_density(v.pop("state"))
+    elif "bulk_density_kg_m3" in _FIELDS[r.kind] and "bulk_density_kg_m3" not in v:
+        raise InputError(f"{r.source}: missing key bulk_density_kg_m3 (a number in kg/m^3; or "
+                         'state = "loose", "medium" or "dense", Table 2)')
+    if "gravity" in KEYS[r.kind]:
+        v["gravity_m_s2"] = _gravity(r, v)
+    kw = {f: v[k] for k, f in _FIELDS[r.kind].items() if k in v}
+    spec = _SPECS[r.kind](**kw, materials=_materials(r, v, base, v.get("scale", "cpu")))
+    with r.keys_of():
+        return SceneSpec(spec.validate(), replicates=v.get("replicates", 1))
+
+
+def scene_from_dict(d: dict, source: str = "scene", base=".") -> SceneSpec:
+    """The :class:`~.scene_run.SceneSpec` of a parsed scene file (``source`` names it in
+    errors; ``base``: the folder a materials path is relative to). Every input is checked."""
+    if not isinstance(d, dict):
+        raise InputError(f"{source}: the top level must be a table of keys")
+    if "kind" not in d:
+        raise InputError(f"{source}: missing key kind ({_COMMON['kind'].what})")
+    kind = _Reader(source, "excavation").value("kind", d["kind"], _COMMON["kind"])
+    r = _Reader(source, kind)
+    v = r.walk(d, KEYS[kind])
+    if v.get("schema", SCHEMA) != SCHEMA:
+        raise r.error("schema", v["schema"], _COMMON["schema"].what)
+    return (_excavation if kind == "excavation" else _lab)(r, v, Path(base))
+
+
+def read_scene(path) -> SceneSpec:
+    """Read and check a scene file (TOML)."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"scene file {path} is a directory, not a file")
+    if not path.is_file():
+        raise InputError(f"scene file {path} does not exist")
+    try:
+        d = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"scene file {path} is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scene file {path} is not valid TOML: {exc}") from None
+    return scene_from_dict(d, source=str(path), base=path.parent)
+
+
+def _gravity_dict(g: float) -> dict:
+    for name in GRAVITY_PRESETS:
+        if g == gravity_preset(name):
+            return {"gravity": name}
+    return {"gravity_m_s2": g}
+
+
+def scene_to_dict(scene: SceneSpec) -> dict:
+    """The file's layout of ``scene`` (every value written out, materials inline). A spec
+    field the schema has no key for must hold its default (else an InputError: the file
+    could not say it)."""
+    c, kind = scene.case, scene.kind
+    head = {"schema": SCHEMA, "kind": kind, "scale": c.scale}
+    if kind == "excavation":
+        c = c.resolved()
+        rec = c.recorded()
+        bed = {"bulk_density_kg_m3": c.bulk_density_kg_m3, "method": c.method, "seed": c.seed}
+        if c.bed_entry_angle_deg is not None:
+            bed["sized_for_entry_angle_deg"] = float(c.bed_entry_angle_deg)
+        return {**head, **_gravity_dict(c.gravity_m_s2), "dt_fraction": c.dt_fraction,
+                "bed": {**bed, **rec["bed"]}, "tool": {"type": "paper_shovel", **rec["tool"]},
+                "motion": {"entry_angle_deg": c.entry_angle_deg,
+                           "angular_speed_deg_s": c.angular_speed_deg_s},
+                "culling": {"margin_d": "off" if c.cull_margin_d is None else c.cull_margin_d},
+                "output": {"checkpoint_every_samples": c.checkpoint_every_samples,
+                           "snapshots": c.snapshots},
+                "materials": c.materials.to_dict()}
+    fields = _FIELDS[kind]
+    named = set(fields.values()) | {"materials"}  # the lab specs' fields a file can say
+    for f in dataclasses.fields(c):
+        if f.name not in named and getattr(c, f.name) != f.default:
+            raise InputError(f"{type(c).__name__}.{f.name} = {getattr(c, f.name)!r}: a scene "
+                             "file has no key for it (only its default can be written)")
+    body = {k: getattr(c, f) for k, f in fields.items() if k not in head}
+    if "normal_stresses_Pa" in body:
+        body["normal_stresses_Pa"] = [float(s) for s in body["normal_stresses_Pa"]]
+    if "gravity_m_s2" in body:
+        body.update(_gravity_dict(body.pop("gravity_m_s2")))
+    if kind in ("shear", "penetration"):
+        body["replicates"] = scene.replicates
+    return {**head, **body, "materials": c.mats.to_dict()}
+
+
+def write_scene(path, scene: SceneSpec, command: str | None = None) -> Path:
+    """Write ``scene`` as a scene file (atomically); ``command`` is named in its header."""
+    path = Path(path)
+    d = scene_to_dict(scene)
+    lines = [f"# jaxregolith scene file (schema {SCHEMA}), kind {scene.kind}"
+             + (f", written by: {command}" if command else ""),
+             "# Run it with: jaxregolith dem run THIS_FILE --out DIR. Keys, units and defaults: "
+             "docs/scene-files.md.",
+             "# [materials] is the full materials set (jaxregolith.io.materials; delete the "
+             "table for Table 5 at the scale)."]
+    if scene.kind == "excavation":
+        lines.append("# [bed] length_m ... mean_diameter_m and [tool] are recorded, not chosen: "
+                     "they follow from the scale and the entry angle, and the paper's shovel.")
+    text = "\n".join(lines) + "\n\n" + tomli_w.dumps(d)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
