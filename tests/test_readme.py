@@ -87,26 +87,28 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     import jaxregolith.cli.dem_excavate as exc_cli
 
     (tmp_path / "data").symlink_to(ROOT / "data")
+    (tmp_path / "scenes").symlink_to(ROOT / "scenes")  # the shipped scene files, for dem run
     monkeypatch.chdir(tmp_path)
     argv = shlex.split(command)[1:]
     globbed = []
     for a in argv:  # the shell's globbing
         globbed.extend(sorted(str(p) for p in Path().glob(a)) if "*" in a else [a])
     recorder = _Recorder()
-    import jaxregolith.cli.dem_lab as lab_cli
+    # every DEM command that runs a scene runs it through scene_run.run_scene (dem run's path)
+    import jaxregolith.scenes.scene_run as scene_run
 
-    monkeypatch.setattr(exc_cli, "run_one", recorder)
+    monkeypatch.setattr(scene_run, "run_one", recorder)
     monkeypatch.setattr(exc_cli, "run_study", recorder)
-    monkeypatch.setattr(lab_cli, "run_shear", recorder)
-    monkeypatch.setattr(lab_cli, "run_repose", recorder)
-    monkeypatch.setattr(lab_cli, "run_penetration", recorder)
-    monkeypatch.setattr(lab_cli, "write_penetration_outputs", lambda *a, **k: {
+    monkeypatch.setattr(scene_run, "run_shear", recorder)
+    monkeypatch.setattr(scene_run, "run_repose", recorder)
+    monkeypatch.setattr(scene_run, "run_penetration", recorder)
+    monkeypatch.setattr(scene_run, "write_penetration_outputs", lambda *a, **k: {
         "depths_m": [0.0], "resistance_kPa": [0.0], "particles": 0, "steps": 0, "wall_s": 0.0})
-    monkeypatch.setattr(lab_cli, "write_shear_outputs", lambda *a, **k: {
+    monkeypatch.setattr(scene_run, "write_shear_outputs", lambda *a, **k: {
         "cohesion_Pa": 0.0, "cohesion_se_Pa": 0.0, "friction_angle_deg": 0.0,
         "friction_angle_se_deg": 0.0, "r2": 1.0, "residual_cohesion_Pa": 0.0,
         "residual_friction_angle_deg": 0.0, "particles": 0, "steps": 0, "wall_s": 0.0})
-    monkeypatch.setattr(lab_cli, "write_repose_outputs", lambda *a, **k: {
+    monkeypatch.setattr(scene_run, "write_repose_outputs", lambda *a, **k: {
         "angle_of_repose_deg": 0.0, "stood": False, "heap_height_m": 0.0, "heap_radius_m": 0.0,
         "particles": 0, "steps": 0, "wall_s": 0.0})
     from jaxregolith.dem.validate import Case

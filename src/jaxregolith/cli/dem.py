@@ -4,7 +4,9 @@
   cases (:mod:`jaxregolith.dem.validate`) and prints measured against reference values.
 * ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
 * ``jaxregolith dem materials``: :mod:`.dem_materials`.
-* ``jaxregolith dem shear``, ``dem repose``: :mod:`.dem_lab`.
+* ``jaxregolith dem shear``, ``dem penetrate``, ``dem repose``: :mod:`.dem_lab`.
+* ``jaxregolith dem run SCENE.toml``: :mod:`.dem_run` (a scene file; ``--write-scene`` on the
+  commands above writes one).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import json
 import time
 
-from jaxregolith.cli import dem_excavate, dem_lab, dem_materials
+from jaxregolith.cli import dem_excavate, dem_lab, dem_materials, dem_run
 from jaxregolith.cli._common import check_output_file
 from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
@@ -63,6 +65,7 @@ def register(subparsers) -> None:
     dem_excavate.register(dem_sub)
     dem_materials.register(dem_sub)
     dem_lab.register(dem_sub)
+    dem_run.register(dem_sub)
 
 
 def _runners():

@@ -1,6 +1,8 @@
 """``jaxregolith dem excavate`` and ``jaxregolith dem study``: the virtual test bed's options.
 
-The work is :func:`jaxregolith.scenes.workflow.run_one` (one case and its files, see there) and
+The work is :func:`jaxregolith.scenes.workflow.run_one` (one case and its files, see there),
+reached as a scene (:class:`~jaxregolith.scenes.scene_run.ExcavationCase`, run by
+:mod:`.dem_run` as ``dem run`` runs a scene file; ``--write-scene`` writes it instead), and
 :func:`jaxregolith.scenes.study.run_study` (Table 6's full factorial); this module is argparse,
 the console line and the exit codes only.
 """
@@ -12,10 +14,12 @@ from pathlib import Path
 
 from jaxregolith.cli._common import check_output_dir, option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
+from jaxregolith.cli.dem_run import add_out_options, destination, finish
 from jaxregolith.errors import InputError
+from jaxregolith.params import resolve_gravity
 from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
+from jaxregolith.scenes.scene_run import ExcavationCase, SceneSpec
 from jaxregolith.scenes.study import run_study
-from jaxregolith.scenes.workflow import run_one
 
 __all__ = ["register"]
 
@@ -56,7 +60,7 @@ def register(dem_subparsers) -> None:
                         "volume (default: 5, chosen by benchmarks/excavation_culling.py); "
                         "--no-cull simulates every particle")
     p.add_argument("--no-cull", action="store_true", help="simulate every particle")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_options(p)
     p.add_argument("--seed", type=int, default=0, help="random seed of the bed")
     p.add_argument("--checkpoint-every", type=int, default=5, metavar="SAMPLES",
                    help="save a checkpoint every this many 1-degree samples (default 5; also "
@@ -132,23 +136,17 @@ _STUDY_OPTIONS = {"entry_angle": "--digging-angles (half of it: {value:g})",
 
 
 def _excavate(args) -> int:
-    out = check_output_dir(args.out)
+    destination(args)
     margin = _margin_arg(args)
     if args.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every {args.checkpoint_every}: must be >= 1 sample")
     materials = materials_from_args(args, args.scale)
     with option_names(_SCENE_OPTIONS):  # every input checked before anything is written
-        make_scene(args.entry_angle, args.bulk_density, args.gravity, args.scale,
-                   method=args.method, cull_margin_d=margin, seed=args.seed, materials=materials)
-    summary = run_one(args.entry_angle, args.bulk_density, args.gravity, args.scale, out,
-                      method=args.method, cull_margin_d=margin, seed=args.seed,
-                      progress=not args.no_progress,
-                      checkpoint_every_samples=args.checkpoint_every, materials=materials)
-    print(f"peak torque {summary['peak_torque_Nm']:.4g} N m, sampled mass "
-          f"{1e3 * summary['sampled_mass_kg']:.4g} g, {summary['particles']} particles "
-          f"({summary['simulated_particles']} simulated), {summary['steps']} steps, "
-          f"{summary['wall_s']:.1f} s -> {args.out}")
-    return 0
+        case = ExcavationCase(args.entry_angle, args.bulk_density, resolve_gravity(args.gravity),
+                              args.scale, method=args.method, seed=args.seed, cull_margin_d=margin,
+                              materials=materials,
+                              checkpoint_every_samples=args.checkpoint_every).resolved()
+    return finish(args, SceneSpec(case))
 
 
 def _study(args) -> int:

@@ -6,30 +6,25 @@ The work is :func:`jaxregolith.scenes.shear.run_shear` (files:
 :func:`jaxregolith.scenes.penetration_files.write_penetration_outputs`) and
 :func:`jaxregolith.scenes.repose.run_repose` (files:
 :func:`jaxregolith.scenes.repose_files.write_repose_outputs`); this module is argparse, the
-console lines and the exit codes.
+console lines and the exit codes. Each test is built as a scene
+(:class:`~jaxregolith.scenes.scene_run.SceneSpec`) and run by :mod:`.dem_run` as ``dem run``
+runs a scene file; ``--write-scene FILE`` writes the scene instead.
 """
 
 from __future__ import annotations
 
-import math
-import time
-
-from jaxregolith.cli._common import check_output_dir, option_names
+from jaxregolith.cli._common import option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
+from jaxregolith.cli.dem_run import add_out_options, destination, finish
 from jaxregolith.errors import InputError
-from jaxregolith.params import read_table, resolve_gravity
-from jaxregolith.scenes.penetration import ASABE_CONE, PenetrationSpec, run_penetration
-from jaxregolith.scenes.penetration_files import write_penetration_outputs
-from jaxregolith.scenes.repose import ReposeSpec, run_repose
-from jaxregolith.scenes.repose_files import write_repose_outputs
+from jaxregolith.params import resolve_gravity
+from jaxregolith.scenes.penetration import ASABE_CONE, PenetrationSpec
+from jaxregolith.scenes.repose import ReposeSpec
 from jaxregolith.scenes.scales import SCALES
-from jaxregolith.scenes.shear import EXCAVATION_STRESSES_PA, LAB_STRESSES_PA, ShearSpec, run_shear
-from jaxregolith.scenes.shear_files import write_shear_outputs
+from jaxregolith.scenes.scene_run import STATES, SceneSpec, state_bulk_density
+from jaxregolith.scenes.shear import EXCAVATION_STRESSES_PA, LAB_STRESSES_PA, ShearSpec
 
 __all__ = ["register"]
-
-_STATES = ("loose", "medium", "dense")
-
 
 def register(dem_subparsers) -> None:
     p = dem_subparsers.add_parser(
@@ -114,19 +109,20 @@ def register(dem_subparsers) -> None:
     r.add_argument("--lift-speed", type=float, default=0.01, metavar="M_S",
                    help="the tube's speed upwards in m/s (default 0.01)")
     r.add_argument("--seed", type=int, default=0, help="random seed of the fill")
-    r.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_materials_options(r)
     r.set_defaults(func=_repose)
 
 
 def _add_run_options(p, replicates_say: str) -> None:
-    """Replicates, seed, output folder, progress bars and the materials options."""
+    """Replicates, seed, output folder (or --write-scene), progress bars and the materials
+    options."""
     p.add_argument("--replicates", type=int, default=1, metavar="N",
                    help=f"pours from N seeds (--seed, --seed + 1, ...); {replicates_say} "
                         "(default 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_materials_options(p)
 
@@ -135,15 +131,14 @@ def _add_density(p, what: str) -> None:
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--bulk-density", type=float, metavar="KG_M3",
                    help=f"the {what}'s bulk density in kg/m^3 (Table 2: 1290, 1350, 1430)")
-    g.add_argument("--state", choices=_STATES,
+    g.add_argument("--state", choices=STATES,
                    help="a JLU-6 state of Table 2 (its bulk density: loose 1290, medium 1350, "
                         "dense 1430 kg/m^3)")
 
 
 def _density(args) -> float:
     if args.state is not None:
-        rows = {r["state"]: float(r["bulk_density_kg_m3"]) for r in read_table("table2_bulk_density")}
-        return rows[args.state]
+        return state_bulk_density(args.state)
     return args.bulk_density
 
 
@@ -172,8 +167,7 @@ _OPTIONS = {"normal_stress": "--normal-stress {value:g}", "bulk_density": "--bul
 
 
 def _shear(args) -> int:
-    t0 = time.perf_counter()
-    out = check_output_dir(args.out)
+    destination(args)
     density = _density(args)
     replicates = _replicates(args)
     materials = materials_from_args(args, args.scale)
@@ -182,18 +176,7 @@ def _shear(args) -> int:
                      travel_fraction=args.travel, materials=materials, seed=args.seed)
     with option_names(_OPTIONS):
         spec.validate()
-    result = run_shear(spec, out, replicates=replicates, progress=not args.no_progress)
-    summary = write_shear_outputs(out, result, wall_s=time.perf_counter() - t0)
-    c, se_c = summary["cohesion_Pa"], summary["cohesion_se_Pa"]
-    phi, se_phi = summary["friction_angle_deg"], summary["friction_angle_se_deg"]
-    print(f"peak: c = {c:.0f} +- {se_c:.0f} Pa, phi = {phi:.1f} +- {se_phi:.1f} deg "
-          f"(R^2 {summary['r2']:.3f}); residual: c = {summary['residual_cohesion_Pa']:.0f} Pa, "
-          f"phi = {summary['residual_friction_angle_deg']:.1f} deg; "
-          f"{summary['particles']} particles, {summary['steps']} steps, "
-          f"{summary['wall_s']:.0f} s -> {out}")
-    if math.isnan(se_c):
-        print("  (two normal stresses: the line is exact, its standard errors are undefined)")
-    return 0
+    return finish(args, SceneSpec(spec, replicates=replicates))
 
 
 _PEN_OPTIONS = {"bulk_density": "--bulk-density {value:g}", "max_depth": "--max-depth {value:g}",
@@ -204,8 +187,7 @@ _PEN_OPTIONS = {"bulk_density": "--bulk-density {value:g}", "max_depth": "--max-
 
 
 def _penetrate(args) -> int:
-    t0 = time.perf_counter()
-    out = check_output_dir(args.out)
+    destination(args)
     replicates = _replicates(args)
     materials = materials_from_args(args, args.scale)
     spec = PenetrationSpec(scale=args.scale, bulk_density=_density(args), max_depth=args.max_depth,
@@ -215,12 +197,7 @@ def _penetrate(args) -> int:
                            materials=materials, seed=args.seed)
     with option_names(_PEN_OPTIONS):
         spec.validate()
-    runs = run_penetration(spec, out, replicates=replicates, progress=not args.no_progress)
-    s = write_penetration_outputs(out, spec, runs, wall_s=time.perf_counter() - t0)
-    at = ", ".join(f"{100 * d:g} cm {v:.0f}" for d, v in zip(s["depths_m"], s["resistance_kPa"]))
-    print(f"resistance [kPa]: {at}; {s['particles']} particles, {s['steps']} steps, "
-          f"{s['wall_s']:.0f} s -> {out}")
-    return 0
+    return finish(args, SceneSpec(spec, replicates=replicates))
 
 
 _REPOSE_OPTIONS = {"cylinder_d": "--cylinder-diameter {value:g}", "fill_ratio": "--fill {value:g}",
@@ -228,17 +205,10 @@ _REPOSE_OPTIONS = {"cylinder_d": "--cylinder-diameter {value:g}", "fill_ratio": 
 
 
 def _repose(args) -> int:
-    out = check_output_dir(args.out)
+    destination(args)
     materials = materials_from_args(args, args.scale)
     spec = ReposeSpec(scale=args.scale, cylinder_d=args.cylinder_diameter, fill_ratio=args.fill,
                       lift_speed=args.lift_speed, materials=materials, seed=args.seed)
     with option_names(_REPOSE_OPTIONS):
         spec.validate()
-    result = run_repose(spec, progress=not args.no_progress)
-    summary = write_repose_outputs(out, spec, result)
-    s = summary
-    note = " (the material stood where the tube was)" if s["stood"] else ""
-    print(f"angle of repose {s['angle_of_repose_deg']:.1f} deg{note}; heap "
-          f"{1e3 * s['heap_height_m']:.0f} mm high, {1e3 * s['heap_radius_m']:.0f} mm in "
-          f"radius; {s['particles']} particles, {s['steps']} steps, {s['wall_s']:.0f} s -> {out}")
-    return 0
+    return finish(args, SceneSpec(spec))
