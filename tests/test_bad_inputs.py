@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import tomli_w
 
 from jaxregolith._data import data_dir
 from jaxregolith.cli import main
@@ -309,6 +310,13 @@ DEM_EXCAVATE = [
     ([*_EXC, "--surface-energy=-0.1", "--out", "{d}/o"], "--surface-energy -0.1 is outside"),
     ([*_EXC, "--static-friction", "nan", "--out", "{d}/o"], "--static-friction nan: must be a finite"),
     ([*_EXC, "--rolling-friction", "20", "--out", "{d}/o"], "--rolling-friction 20 is outside the valid range [0, 10]"),
+    ([*_EXC, "--write-scene", "{d}/s.yaml"], "--write-scene {d}/s.yaml: unknown file format '.yaml'"),
+    ([*_EXC, "--write-scene", "{d}/folder"], "--write-scene {d}/folder: is a directory"),
+    ([*_EXC, "--write-scene", "{d}/s.toml", "--out", "{d}/o"],
+     "--write-scene writes the scene without running it, so --out has no use"),
+    ([*_EXC, "--entry-angle", "70", "--write-scene", "{d}/s.toml"], "--entry-angle 70 is outside"),
+    ([*_EXC, "--materials", "{d}/materials.toml", "--write-scene", "{d}/materials.toml"],
+     "--write-scene {d}/materials.toml is one of the input files"),
 ]
 
 DEM_MATERIALS = [
@@ -337,6 +345,8 @@ DEM_SHEAR = [
     (["--state", "loose", "--replicates", "0", "--out", "{d}/s"], "--replicates 0: must be >= 1"),
     (["--state", "loose", "--out", "{good}"], "exists and is not a directory"),
     (["--state", "loose", "--surface-energy=-1", "--out", "{d}/s"], "--surface-energy -1 is outside"),
+    (["--state", "loose"], "the following arguments are required: --out (or --write-scene FILE"),
+    (["--state", "loose", "--box-width", "6", "--write-scene", "{d}/s.toml"], "--box-width 6 is outside"),
 ]
 
 DEM_REPOSE = [
@@ -346,6 +356,7 @@ DEM_REPOSE = [
     (["--out", "{d}/r", "--scale", "big"], "argument --scale: invalid choice"),
     (["--out", "{good}"], "exists and is not a directory"),
     (["--out", "{d}/r", "--rolling-friction=-1"], "--rolling-friction -1 is outside"),
+    (["--write-scene", "{d}/r.json"], "--write-scene {d}/r.json: unknown file format '.json'"),
 ]
 
 DEM_PENETRATE = [
@@ -361,6 +372,7 @@ DEM_PENETRATE = [
     (["--state", "medium", "--out", "{d}/p", "--replicates", "0"], "--replicates 0: must be >= 1"),
     (["--state", "medium", "--out", "{good}"], "exists and is not a directory"),
     (["--out", "{d}/p"], "one of the arguments --bulk-density --state is required"),
+    (["--state", "medium", "--write-scene", "{d}/p.toml", "--out", "{d}/p"], "--out has no use"),
 ]
 
 DEM_STUDY = [
@@ -376,6 +388,95 @@ DEM_STUDY = [
     (["--out", "{good}"], "exists and is not a directory"),
 ]
 
+def _exc(top="", bed="", motion="entry_angle_deg = 25", rest=""):
+    """An excavation scene file (valid with the defaults), edited."""
+    return (f'kind = "excavation"\nscale = "tiny"\n{top}\n[bed]\nbulk_density_kg_m3 = 1524\n'
+            f"{bed}\n[motion]\n{motion}\n{rest}\n")
+
+
+def _bad_inline_materials():
+    m = scale_materials("tiny").to_dict()
+    m["particle_particle"]["restitution"] = 1.5
+    return _exc() + "\n" + tomli_w.dumps({"materials": m})
+
+
+_SHEAR = 'kind = "shear"\nscale = "tiny"\n'
+_PEN, _REP = 'kind = "penetration"\n', 'kind = "repose"\n'
+
+#: ``dem run {d}/scene.toml --out {d}/o`` with this file: (its text, needle).
+DEM_RUN_FILES = [
+    (_exc(bed="bulk_density = 1524"),
+     "scene.toml: unknown key bed.bulk_density (did you mean bed.bulk_density_kg_m3?)"),
+    (_exc(top="entry_angle_deg = 25", motion=""),
+     "unknown key entry_angle_deg (it belongs in [motion]: motion.entry_angle_deg)"),
+    (_exc(rest='[output]\nmaterials = "m.toml"'),
+     "unknown key output.materials (materials is a top-level key"),
+    (_exc().replace("= 1524", '= "dense"'),
+     "bed.bulk_density_kg_m3 = 'dense' is not allowed; give a number in kg/m^3"),
+    (_exc(bed="seed = 1.5"), "bed.seed = 1.5 is not allowed; give an integer"),
+    (_exc(motion="").replace("[motion]", ""), "missing key motion.entry_angle_deg (a number in deg)"),
+    (_exc().replace('kind = "excavation"', ""), "missing key kind"),
+    (_exc().replace('"excavation"', '"excavate"'),
+     "kind = 'excavate' is not allowed; give one of \"excavation\""),
+    (_exc(top="schema = 2"), "schema = 2 is not allowed; give the schema this jaxregolith reads, 1"),
+    (_exc(motion="entry_angle_deg = 70"),
+     "motion.entry_angle_deg = 70 is outside the valid range [1, 45] deg"),
+    (_exc().replace("= 1524", "= 90"),
+     "bed.bulk_density_kg_m3 = 90 is outside the valid range [500, 3000] kg/m^3"),
+    (_exc(top="gravity_m_s2 = 0"), "gravity_m_s2 = 0 is outside the valid range (0, 100] m/s^2"),
+    (_exc(top='gravity = "mars"'), "gravity = 'mars' is not allowed; give \"earth\" or \"moon\""),
+    (_exc(top='gravity = "moon"\ngravity_m_s2 = 1.6'), "gravity and gravity_m_s2 both given"),
+    (_exc(rest="[culling]\nmargin_d = -1"), "culling.margin_d = -1 is outside the valid range [0, inf]"),
+    (_exc(top="dt_fraction = 0.9"), "dt_fraction = 0.9 is outside the valid range (0, 0.4]"),
+    (_exc(motion="entry_angle_deg = 25\nangular_speed_deg_s = 0"),
+     "motion.angular_speed_deg_s = 0 is outside the valid range (0, 5729.58] deg/s"),
+    (_exc(rest="[output]\ncheckpoint_every_samples = 0"),
+     "output.checkpoint_every_samples = 0 is outside the valid range [1, inf]"),
+    (_exc(rest="[tool]\nwidth_m = 0.05"),
+     "tool.width_m = 0.05 m cannot be chosen: only the paper's shovel is supported"),
+    (_exc(rest='[tool]\ntype = "bucket"'), "tool.type = 'bucket' is not allowed; give one of \"paper_shovel\""),
+    (_exc(bed="length_m = 0.5"), "bed.length_m = 0.5 m cannot be chosen: the bed's size"),
+    ('kind = "excavation"\nbed = 3\n', "bed = 3 is not allowed; give a table of keys"),
+    (_exc(top='materials = "none.toml"'),
+     "materials = 'none.toml': materials file {d}/none.toml does not exist"),
+    (_bad_inline_materials(),
+     "scene.toml [materials]: particle_particle.restitution = 1.5 is outside the valid range (0, 1]"),
+    (_SHEAR + 'state = "loose"\nnormal_stresses_Pa = [500]\n', "give at least two different normal stresses"),
+    (_SHEAR + 'state = "loose"\nnormal_stresses_Pa = "100,300"\n',
+     "normal_stresses_Pa = '100,300' is not allowed; give a list of numbers in Pa"),
+    (_SHEAR + 'state = "loose"\nbox_width_d = 6\n', "box_width_d = 6 is outside the valid range [10, 100]"),
+    (_SHEAR + 'state = "loose"\nbulk_density_kg_m3 = 1300\n', "bulk_density_kg_m3 and state both given"),
+    (_SHEAR, "missing key bulk_density_kg_m3"),
+    (_SHEAR + 'state = "loose"\nreplicates = 0\n', "replicates = 0 must be an integer >= 1"),
+    (_PEN + 'state = "medium"\nspeed_m_s = 0\n', "speed_m_s = 0 is outside the valid range (0, 1] m/s"),
+    (_PEN + "bulk_density_kg_m3 = 1350\ncone_angle_deg = 200\n",
+     "cone_angle_deg = 200 is outside the valid range [10, 120]"),
+    (_REP + "cylinder_diameter_d = 3\n", "cylinder_diameter_d = 3 is outside the valid range [6, 100]"),
+    (_REP + "replicates = 2\n", "unknown key replicates"),
+]
+
+#: ``dem run`` with these arguments ({d}/valid.toml: a valid scene; {d}/materials.toml: a valid
+#: materials file; both written by the ``scenes`` fixture).
+DEM_RUN = [
+    (["{d}/none.toml", "--out", "{d}/o"], "scene file {d}/none.toml does not exist"),
+    (["{d}/folder", "--out", "{d}/o"], "scene file {d}/folder is a directory"),
+    (["{good}", "--out", "{d}/o"], "is not valid TOML"),
+    (["{d}/binary.csv", "--out", "{d}/o"], "is not UTF-8 text"),
+    (["{d}/valid.toml", "--out", "{good}"], "--out {good}: exists and is not a directory"),
+    (["{d}/valid.toml", "--out", "{good}/sub"], "is a file, so the folder cannot be made there"),
+    (["{d}/valid.toml"], "the following arguments are required: --out"),
+]
+
+
+@pytest.fixture
+def scenes(inputs):
+    """``inputs`` with a valid scene ({d}/valid.toml) and materials file ({d}/materials.toml)."""
+    d = Path(inputs["d"])
+    (d / "valid.toml").write_text(_exc())
+    (d / "materials.toml").write_text(tomli_w.dumps(scale_materials("tiny").to_dict()))
+    return inputs
+
+
 DEM_VALIDATE = [
     (["--case", "nope"], "unknown validation case 'nope'"),
     (["--json", "{d}/folder"], "is a directory; give a file name"),
@@ -387,10 +488,10 @@ _ids = lambda v: " ".join(v) if isinstance(v, list) else None  # noqa: E731
 
 
 @pytest.mark.parametrize("argv, needle", DEM_EXCAVATE, ids=_ids)
-def test_dem_excavate_rejects(argv, needle, inputs, capsys):
-    line = check_bad_input(["dem", "excavate", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
+def test_dem_excavate_rejects(argv, needle, scenes, capsys):
+    line = check_bad_input(["dem", "excavate", *_fill(argv, scenes)], capsys, Path(scenes["d"]),
                            prefix="jaxregolith dem excavate: error:")
-    assert needle.format(**inputs) in line
+    assert needle.format(**scenes) in line
 
 
 @pytest.mark.parametrize("argv, needle", DEM_MATERIALS, ids=_ids)
@@ -425,6 +526,23 @@ def test_dem_repose_rejects(argv, needle, inputs, capsys):
 def test_dem_study_rejects(argv, needle, inputs, capsys):
     line = check_bad_input(["dem", "study", *_fill(argv, inputs)], capsys, Path(inputs["d"]),
                            prefix="jaxregolith dem study: error:")
+    assert needle.format(**inputs) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_RUN, ids=_ids)
+def test_dem_run_rejects(argv, needle, scenes, capsys):
+    line = check_bad_input(["dem", "run", *_fill(argv, scenes)], capsys, Path(scenes["d"]),
+                           prefix="jaxregolith dem run: error:")
+    assert needle.format(**scenes) in line
+
+
+@pytest.mark.parametrize("text, needle", DEM_RUN_FILES, ids=[n for _, n in DEM_RUN_FILES])
+def test_dem_run_rejects_the_file(text, needle, inputs, capsys):
+    """Unknown keys, wrong types, missing keys, out-of-range values: the file and the key."""
+    d = Path(inputs["d"])
+    (d / "scene.toml").write_text(text)
+    line = check_bad_input(["dem", "run", str(d / "scene.toml"), "--out", str(d / "o")], capsys, d,
+                           prefix=f"jaxregolith dem run: error: {d / 'scene.toml'}")
     assert needle.format(**inputs) in line
 
 
