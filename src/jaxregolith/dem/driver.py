@@ -30,6 +30,7 @@ from jaxregolith.errors import InputError
 
 __all__ = [
     "DEMDivergenceError",
+    "SlotOverflowError",
     "SimulationResult",
     "simulate",
     "rollout_jit",
@@ -134,6 +135,7 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
                                            devices=config.devices, **wargs)
                 state = replace(state, pairs=pairs)
                 continue  # redo this chunk from its start state
+            _check_slot_overflow(new, walls)
             bad = int(new.bad_step)
             if bad != OK:
                 # redo the chunk up to the step before the bad one: the last finite state
@@ -165,6 +167,20 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
     else:
         outputs = None
     return SimulationResult(state, outputs, reallocs)
+
+
+class SlotOverflowError(RuntimeError):
+    """A particle was within reach of more triangles of a mesh wall than it has slots."""
+
+
+def _check_slot_overflow(state: DEMState, walls) -> None:
+    """Never silent: a mesh wall's slots that overflowed stop the run with what to do."""
+    for w, (wall, need) in enumerate(zip(walls, state.wall_slot_needed)):
+        if hasattr(wall, "assign_slots") and int(need) > wall.n_slots:
+            raise SlotOverflowError(
+                f"wall {w} ({type(wall).__name__}): a particle was within reach of {int(need)} "
+                f"triangles at once, more than its n_slots = {wall.n_slots}; some contacts "
+                f"were missed. Build the wall with n_slots >= {int(need)} (or a coarser mesh)")
 
 
 def state_to_arrays(state: DEMState) -> dict:

@@ -253,17 +253,21 @@ def pair_forces(particles: Particles, pairs, params: DEMParams, config: DEMConfi
 
 
 def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, params: DEMParams,
-                config: DEMConfig, t, derived, dt_hist, force, torque):
+                config: DEMConfig, t, derived, dt_hist, force, torque, slots=None):
     """The contacts of wall number ``w`` of the scene (any :class:`Wall`), added to the
     particles' ``force`` and ``torque`` [N, 3] (added in place of a separate sum: a listed
     wall scatters into them directly).
 
     The particles tested are the wall's own ``candidates`` (a scene's list), the engine's list
     for it (``pairs.wall_idx[w]``), or all. ``hist_t``/``hist_r``: its [3, N, S] histories.
+    ``slots``: for a wall whose slots remember their triangle (it has ``assign_slots``, e.g.
+    :class:`~jaxregolith.dem.mesh_wall.MeshWall`), the previous step's [N, S] assignment; a
+    slot that changes triangle starts with zero springs.
 
     Returns: (force [N, 3] and torque [N, 3] with the wall's contacts added, new histories
     (tangential, rolling) [3, N, S], force [3] and torque [3] about ``wall.torque_center`` the
-    wall receives, largest overlap [m], ``untested_room`` [m] (see :class:`StepOutput`)).
+    wall receives, largest overlap [m], ``untested_room`` [m] (see :class:`StepOutput`),
+    (new slots [N, S] or None, the most triangles a particle had within reach or None)).
     """
     features, box = config.features, config.box
     radius, mobile = particles.radius, particles.mobile
@@ -293,7 +297,20 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
                 box.displacement(jnp.asarray(wall.ref_pos, dtype), particles.pos), axis=-1)
             room = jnp.where(mobile & ~tested, jnp.asarray(wall.slack, dtype) - moved, jnp.inf)
             untested = jnp.min(room)
-    wc = wall.contacts(pos_w, rad_w, t)
+    slotted = slots is not None and hasattr(wall, "assign_slots")
+    if slotted:
+        prev = slots if sel is None else slots[sel]
+        new_slots, needed = wall.assign_slots(prev, pos_w, rad_w, t)
+        same = (new_slots == prev)[None]
+        hist_t, hist_r = jnp.where(same, hist_t, 0.0), jnp.where(same, hist_r, 0.0)
+        wc = wall.contacts(pos_w, rad_w, t, new_slots)
+        hist_t, hist_r = wall.carry_springs(wc, hist_t, hist_r, rad_w)
+        if sel is not None:  # unlisted particles hold no triangle
+            new_slots = jnp.full_like(slots, wall.n_triangles).at[cand].set(new_slots,
+                                                                           mode="drop")
+    else:
+        new_slots = needed = None
+        wc = wall.contacts(pos_w, rad_w, t)
     wm = params.walls[wall.material]
     wmat = pair_material(params.particle, wm.elastic, wm.interaction)
     normal = jnp.moveaxis(wc.normal, -1, 0)  # [3, N, S]
@@ -329,11 +346,12 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
     if features.rolling != "none":
         body_t = body_t - jnp.sum(wres.torque_r, axis=(1, 2))
     max_overlap = jnp.max(jnp.where(wres.active, wc.overlap, 0.0))
-    return force, torque, (new_t, new_r), body_f, body_t, max_overlap, untested
+    return (force, torque, (new_t, new_r), body_f, body_t, max_overlap, untested,
+            (new_slots, needed))
 
 
 def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, params: DEMParams,
-                   config: DEMConfig, walls, t, derived, dt_hist):
+                   config: DEMConfig, walls, t, derived, dt_hist, wall_slots=()):
     """All contact forces and torques, with gravity, for one configuration.
 
     Args:
@@ -342,20 +360,26 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
       wall_tangential, wall_rolling: per-wall history tuples ([3, N, S] each).
       params, config, walls: the scene. t: time [s]. derived: (mass [N], inertia [N]).
       dt_hist: time step used to advance the springs (0: evaluate without advancing).
+      wall_slots: per-wall slot assignments (``DEMState.wall_slots``; () or a wall's entry of
+        shape [0]: the wall does not keep one).
 
     Returns: (force [N,3], torque [N,3], (tangential [3,P], rolling [3,P]),
-      (wall_tangential, wall_rolling), StepOutput).
+      (wall_tangential, wall_rolling, wall_slots, wall_slot_needed), StepOutput); a wall
+      without slots has [0]-shaped entries in the last two.
     """
     dtype = particles.radius.dtype
     force, torque, new_tan, new_rol, n_contacts, max_overlap = pair_forces(
         particles, pairs, params, config, derived, dt_hist)
-    wall_f, wall_t, new_wt, new_wr, untested = [], [], [], [], []
+    wall_f, wall_t, new_wt, new_wr, untested, new_ws, new_wn = [], [], [], [], [], [], []
     for w, wall in enumerate(walls):
-        force, torque, (ht, hr), body_f, body_t, ov, room = wall_forces(
+        prev = wall_slots[w] if w < len(wall_slots) and wall_slots[w].ndim == 2 else None
+        force, torque, (ht, hr), body_f, body_t, ov, room, (ws, wn) = wall_forces(
             particles, pairs, wall, w, wall_tangential[w], wall_rolling[w], params, config, t,
-            derived, dt_hist, force, torque)
+            derived, dt_hist, force, torque, slots=prev)
         new_wt.append(ht)
         new_wr.append(hr)
+        new_ws.append(jnp.zeros((0,), jnp.int32) if ws is None else ws)
+        new_wn.append(jnp.int32(0) if wn is None else wn)
         wall_f.append(body_f)
         wall_t.append(body_t)
         untested.append(room)
@@ -369,4 +393,5 @@ def compute_forces(particles: Particles, pairs, wall_tangential, wall_rolling, p
         wf = wt = jnp.zeros((0, 3), dtype)
         us = jnp.zeros((0,), dtype)
     out = StepOutput(wf, wt, n_contacts, max_overlap, us)
-    return force, torque, (new_tan, new_rol), (tuple(new_wt), tuple(new_wr)), out
+    return (force, torque, (new_tan, new_rol),
+            (tuple(new_wt), tuple(new_wr), tuple(new_ws), tuple(new_wn)), out)

@@ -58,6 +58,7 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
     """
     dt = config.dt
     p = state.particles
+    _check_slots(state, walls)
     if derived is None:
         derived = derived_quantities(p, params)
     m, inertia = derived
@@ -78,10 +79,11 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
         pairs,
     )
     moved = replace(p, pos=x, vel=v_half, omega=w_half)
-    force, torque, (tan, rol), (wtan, wrol), out = compute_forces(
+    force, torque, (tan, rol), (wtan, wrol, wslots, wneed), out = compute_forces(
         moved, pairs, state.wall_tangential, state.wall_rolling, params, config, walls, t,
-        derived, dt,
+        derived, dt, wall_slots=state.wall_slots,
     )
+    wneed = tuple(jnp.maximum(a, b) for a, b in zip(state.wall_slot_needed, wneed))
     v_new = jnp.where(mob, v_half + (0.5 * dt) * force / m[:, None], p.vel)
     w_new = jnp.where(mob, w_half + (0.5 * dt) * torque / inertia[:, None], p.omega)
     new_p = replace(p, pos=x, vel=v_new, omega=w_new, force=force, torque=torque)
@@ -92,6 +94,8 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
         wall_rolling=wrol,
         step=state.step + 1,
         bad_step=state.bad_step,
+        wall_slots=wslots,
+        wall_slot_needed=wneed,
     )
     finite = (jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(v_new))
               & jnp.all(jnp.isfinite(w_new)) & jnp.all(jnp.isfinite(force))
@@ -99,6 +103,21 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
     good = finite & (state.bad_step == OK)
     bad_step = jnp.where(good | (state.bad_step != OK), state.bad_step, state.step + 1)
     return replace(new, bad_step=bad_step), out
+
+
+def _check_slots(state: DEMState, walls) -> None:
+    """A wall whose slots remember their triangle needs its slots in the state (trace time)."""
+    ok = len(state.wall_slots) == len(walls) and len(state.wall_slot_needed) == len(walls)
+    for w, wall in enumerate(walls):
+        if hasattr(wall, "assign_slots") and not (ok and state.wall_slots[w].ndim == 2):
+            raise InputError(
+                f"wall {w} ({type(wall).__name__}) keeps its contact slots in the state, and "
+                "this state has none for it: make the state with init_state(..., walls) or "
+                "carry it over with reconfigure(state, params, config, walls)")
+    if not ok and walls:
+        raise InputError(f"the state has slots for {len(state.wall_slots)} walls, the scene "
+                         f"{len(walls)}: carry it over with reconfigure(state, params, config, "
+                         "walls)")
 
 
 def _skipped_output(walls, dtype) -> StepOutput:
@@ -125,8 +144,15 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
     n = particles.n
     dtype = particles.pos.dtype
     wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)
-    state = DEMState(particles, pairs, wt, wt, jnp.int32(0), jnp.int32(OK))
+    state = DEMState(particles, pairs, wt, wt, jnp.int32(0), jnp.int32(OK), *_slots(walls, n))
     return _prime_jit(state, params, config, tuple(walls))
+
+
+def _slots(walls, n: int) -> tuple:
+    """Empty slot assignments and counts for ``walls`` (:attr:`DEMState.wall_slots`)."""
+    slots = tuple(w.empty_slots(n) if hasattr(w, "assign_slots") else jnp.zeros((0,), jnp.int32)
+                  for w in walls)
+    return slots, tuple(jnp.int32(0) for _ in walls)
 
 
 def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=()) -> DEMState:
@@ -145,6 +171,10 @@ def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=())
         n = p.n
         wt = tuple(jnp.zeros((3, n, w.n_slots), p.pos.dtype) for w in walls)
         state = replace(state, wall_tangential=wt, wall_rolling=wt)
+    if len(state.wall_slots) != len(walls) or any(
+            s.shape != (_slots((w,), p.n)[0][0]).shape for s, w in zip(state.wall_slots, walls)):
+        ws, wn = _slots(walls, p.n)
+        state = replace(state, wall_slots=ws, wall_slot_needed=wn)
     return _prime_jit(replace(state, pairs=pairs), params, config, walls)
 
 
@@ -159,11 +189,14 @@ def _wall_args(config: DEMConfig, walls, particles, t=0.0, wall_capacity=None) -
 def _prime(state: DEMState, params, config, walls):
     p = state.particles
     derived = derived_quantities(p, params)
-    force, torque, _, _, _ = compute_forces(
+    force, torque, _, (_, _, slots, need), _ = compute_forces(
         p, state.pairs, state.wall_tangential, state.wall_rolling, params, config, walls,
-        state.step.astype(p.pos.dtype) * config.dt, derived, 0.0,
+        state.step.astype(p.pos.dtype) * config.dt, derived, 0.0, wall_slots=state.wall_slots,
     )
-    return replace(state, particles=replace(p, force=force, torque=torque))
+    # a mesh wall's slots are assigned here too, so the first step starts from these forces
+    need = tuple(jnp.maximum(a, b) for a, b in zip(state.wall_slot_needed, need))
+    return replace(state, particles=replace(p, force=force, torque=torque), wall_slots=slots,
+                   wall_slot_needed=need)
 
 
 _prime_jit = _xla.jit(_prime, static_argnums=(2,))
@@ -245,8 +278,11 @@ def energy(state: DEMState, params: DEMParams, config: DEMConfig, walls=()):
     e_pp, _ = effective_moduli(params.particle, params.particle)
     el = jnp.sum(hertz_energy(delta, r_star, e_pp))
     t = state.step.astype(p.pos.dtype) * config.dt
-    for wall in walls:
-        wc = wall.contacts(p.pos, p.radius, t)
+    for w, wall in enumerate(walls):
+        if hasattr(wall, "assign_slots"):
+            wc = wall.contacts(p.pos, p.radius, t, state.wall_slots[w])
+        else:
+            wc = wall.contacts(p.pos, p.radius, t)
         wm = params.walls[wall.material]
         e_w, _ = effective_moduli(params.particle, wm.elastic)
         ov = jnp.where(wc.valid & mob[:, None], wc.overlap, 0.0)

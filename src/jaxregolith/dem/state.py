@@ -136,6 +136,11 @@ class DEMState:
       bad_step: int32, the first step whose result was not finite (:data:`OK` = -1 if none);
         a rollout takes no step after it (the state stays that step's result), and
         :func:`~jaxregolith.dem.simulate` recovers the last finite state.
+      wall_slots: tuple (one per wall) of [N, S] int32, the triangle each contact slot holds,
+        for walls whose slots remember their triangle (a mesh,
+        :class:`~jaxregolith.dem.mesh_wall.MeshWall`); a [0] array for the others.
+      wall_slot_needed: tuple (one per wall) of int32, the most triangles any particle had
+        within reach so far (> S: the wall's slots overflowed, the driver raises).
     """
 
     particles: Particles
@@ -144,6 +149,8 @@ class DEMState:
     wall_rolling: tuple
     step: jax.Array
     bad_step: jax.Array
+    wall_slots: tuple = ()
+    wall_slot_needed: tuple = ()
 
     def replace(self, **kw) -> "DEMState":
         return replace(self, **kw)
