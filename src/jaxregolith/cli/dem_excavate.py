@@ -60,6 +60,9 @@ def register(dem_subparsers) -> None:
                         "volume (default: 5, chosen by benchmarks/excavation_culling.py); "
                         "--no-cull simulates every particle")
     p.add_argument("--no-cull", action="store_true", help="simulate every particle")
+    p.add_argument("--tool", default="analytic", choices=("analytic", "mesh"),
+                   help="the scoop as its exact plates (default) or as a triangle mesh of the "
+                        "same shape dug by the engine's mesh wall (the mesh tools' check)")
     add_out_options(p)
     p.add_argument("--seed", type=int, default=0, help="random seed of the bed")
     p.add_argument("--checkpoint-every", type=int, default=5, metavar="SAMPLES",
@@ -144,7 +147,7 @@ def _excavate(args) -> int:
     with option_names(_SCENE_OPTIONS):  # every input checked before anything is written
         case = ExcavationCase(args.entry_angle, args.bulk_density, resolve_gravity(args.gravity),
                               args.scale, method=args.method, seed=args.seed, cull_margin_d=margin,
-                              materials=materials,
+                              materials=materials, tool=args.tool,
                               checkpoint_every_samples=args.checkpoint_every).resolved()
     return finish(args, SceneSpec(case))
 

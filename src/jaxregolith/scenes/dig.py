@@ -48,6 +48,7 @@ from jaxregolith.scenes.bed import Bed
 from jaxregolith.scenes.culling import WallLists, parking_angle, select_particles
 from jaxregolith.scenes.excavation import APPROACH_SPEEDUP, ExcavationScene, scene_params
 from jaxregolith.scenes.shovel_body import ShovelBody
+from jaxregolith.scenes.shovel_mesh import shovel_mesh_wall
 
 __all__ = ["SweepResult", "SweepCheckpoint", "run_sweep"]
 
@@ -183,6 +184,8 @@ def _setup(scene: ExcavationScene, bed: Bed, dtype) -> _Rig:
                       jnp.asarray([bed.length, bed.width, 0.0], dtype),
                       theta_park=jnp.asarray(theta_park, dtype),
                       approach_speedup=jnp.asarray(APPROACH_SPEEDUP, dtype))
+    if scene.tool == "mesh":  # the same scoop and schedule, as the engine's mesh wall
+        body = shovel_mesh_wall(body, float(np.max(bed.radius)), dtype=dtype)
     walls = (floor(0.0, dtype=dtype), body)
     lists = WallLists(scene, bed, shovel, radius[idx], mobile[idx], dtype)
     sweep_t = 2.0 * scene.entry_angle / scene.angular_speed

@@ -76,6 +76,7 @@ __all__ = [
     "ExcavationScene",
     "SCALES",
     "DEFAULT_CULL_MARGIN_D",
+    "TOOLS",
     "POUR_DT_FRACTION",
     "APPROACH_SPEEDUP",
     "make_scene",
@@ -90,6 +91,9 @@ __all__ = [
 #: spread of two full runs that differ only in float summation order (4.5 %, 5.1 %); 4 d
 #: raised the peak torque by 30 % (the soil jams against the frozen region).
 DEFAULT_CULL_MARGIN_D = 5.0
+
+#: How the scoop is represented: its exact plates, or the same scoop as a triangle mesh.
+TOOLS = ("analytic", "mesh")
 
 #: Time step of the pour, as a fraction of the Rayleigh time (the sweep's is the scene's).
 POUR_DT_FRACTION = 0.25
@@ -124,6 +128,9 @@ class ExcavationScene:
       skin_r: neighbour-list skin in largest radii (None: the engine's default, 0.2).
       pair_blocks: the sweep's pair-list blocks (None: the engine's default,
         :func:`jaxregolith.dem.make_config`).
+      tool: ``"analytic"`` (the scoop's exact plates, :mod:`.shovel_body`) or ``"mesh"`` (the
+        same scoop written as triangles and dug as a mesh tool, :mod:`.shovel_mesh`: the check
+        of the engine's mesh walls against the analytic tool).
       wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
         scoop and the floor are tested only against the mobile particles within this many mean
         diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
@@ -150,10 +157,15 @@ class ExcavationScene:
     skin_r: float | None = None
     wall_list_margin_d: float | None = 2.0
     pair_blocks: int | None = None
+    tool: str = "analytic"
 
     def key(self) -> str:
-        """Short hash of the scene (names checkpoints)."""
-        return hashlib.sha1(repr(self).encode()).hexdigest()[:12]
+        """Short hash of the scene (names checkpoints). ``tool`` at its default is left out, so
+        that the scenes made before the field existed keep their checkpoints' names."""
+        txt = repr(self)
+        if self.tool == "analytic":
+            txt = txt.replace(", tool='analytic')", ")")
+        return hashlib.sha1(txt.encode()).hexdigest()[:12]
 
     def bed_key(self) -> str:
         """Short hash of what the bed depends on (names cached beds)."""
@@ -240,6 +252,9 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
                             scale=scale, bed=spec,
                             materials=materials or scale_materials(scale),
                             cull_margin=margin, **kw)
+    if scene.tool not in TOOLS:
+        raise InputError(f"tool = {scene.tool!r} is not one of {', '.join(TOOLS)}",
+                         parameter="tool", value=scene.tool, valid_range=", ".join(TOOLS))
     _check_fits(scene)
     return scene
 

@@ -32,7 +32,8 @@ Table 5 at the scale). Gravity, where a kind has it: ``gravity = "earth"`` or ``
     height_m = 0.075             #   than the scene's is an error (omit them, or keep what
     mean_diameter_m = 0.003      #   --write-scene wrote)
     [tool]
-    type = "paper_shovel"        # the only tool
+    type = "paper_shovel"        # paper_shovel (exact plates) | paper_shovel_mesh (the same
+                                 #   scoop as a triangle mesh: the mesh tool's check)
     width_m = 0.04               # recorded: Table 1's shovel (shovel.paper_dimensions) and its
     length_m = 0.145             #   0.05 m pushing plate; other values are an error, only the
     radius_m = 0.205             #   paper's shovel is supported
@@ -96,7 +97,9 @@ __all__ = ["read_scene", "write_scene", "scene_from_dict", "scene_to_dict", "SCH
 
 SCHEMA = 1
 #: Tools a scene can name (``tool.type``).
-TOOLS = ("paper_shovel",)
+TOOLS = ("paper_shovel", "paper_shovel_mesh")
+#: ``tool.type`` -> :attr:`ExcavationCase.tool`
+_TOOL_OF_TYPE = {"paper_shovel": "analytic", "paper_shovel_mesh": "mesh"}
 
 
 @dataclass(frozen=True)
@@ -327,6 +330,7 @@ def _excavation(r: _Reader, v: dict, base: Path) -> SceneSpec:
     values checked against the scene: a value the code cannot honour is an error, not ignored."""
     v = {**v, "gravity_m_s2": _gravity(r, v)}
     kw = {f: v[k] for k, f in _FIELDS["excavation"].items() if k in v}
+    kw["tool"] = _TOOL_OF_TYPE[v.get("tool.type", "paper_shovel")]
     case = ExcavationCase(**kw, materials=_materials(r, v, base, v.get("scale", "cpu")))
     with r.keys_of():
         case = case.resolved()
@@ -411,7 +415,7 @@ def scene_to_dict(scene: SceneSpec) -> dict:
         if c.bed_entry_angle_deg is not None:
             bed["sized_for_entry_angle_deg"] = float(c.bed_entry_angle_deg)
         return {**head, **_gravity_dict(c.gravity_m_s2), "dt_fraction": c.dt_fraction,
-                "bed": {**bed, **rec["bed"]}, "tool": {"type": "paper_shovel", **rec["tool"]},
+                "bed": {**bed, **rec["bed"]}, "tool": {"type": {t: k for k, t in _TOOL_OF_TYPE.items()}[c.tool], **rec["tool"]},
                 "motion": {"entry_angle_deg": c.entry_angle_deg,
                            "angular_speed_deg_s": c.angular_speed_deg_s},
                 "culling": {"margin_d": "off" if c.cull_margin_d is None else c.cull_margin_d},

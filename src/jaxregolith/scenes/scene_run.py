@@ -69,7 +69,8 @@ class ExcavationCase:
     a study); None: the scene's. ``angular_speed_deg_s``, ``dt_fraction``: None takes the
     scale's (:meth:`resolved` fills them in, so that a written file shows them).
     ``materials``: None is Table 5 at the scale. ``checkpoint_every_samples``, ``snapshots``:
-    what :func:`~.workflow.run_one` saves."""
+    what :func:`~.workflow.run_one` saves. ``tool``: ``"analytic"`` or ``"mesh"`` (the paper's
+    shovel as a triangle mesh, :class:`~.excavation.ExcavationScene`)."""
 
     entry_angle_deg: float
     bulk_density_kg_m3: float
@@ -84,11 +85,12 @@ class ExcavationCase:
     materials: Materials | None = None
     checkpoint_every_samples: int = 5
     snapshots: bool = True
+    tool: str = "analytic"
 
     def _overrides(self) -> dict:
         """The :class:`~.excavation.ExcavationScene` fields this case sets beyond
         ``make_scene``'s arguments, range-checked (``check_range``'s errors name the field)."""
-        out = {}
+        out = {} if self.tool == "analytic" else {"tool": self.tool}
         if self.angular_speed_deg_s is not None:
             # Shovel.validate's range, (0, 100] rad/s, shown in deg/s
             check_range("angular_speed", math.radians(self.angular_speed_deg_s), 0.0, 100.0,
