@@ -30,8 +30,9 @@ exactly as a plane, the force is continuous as a sphere slides over a convex edg
 both faces. (Crossing from one triangle's face to its neighbour's, the springs restart on the
 new triangle, as in LIGGGHTS.)
 
-Periodic boxes: positions are taken to the minimum image about the mesh's centre (``period`` >
-0 along periodic directions); the tool itself is not periodic.
+Periodic boxes: positions are taken to the minimum image about the mesh's centre, or a point
+the caller names (``period`` > 0 along periodic directions); the tool itself is not periodic,
+and every particle it can touch must lie within half a period of that point.
 
 Everything is a pure, differentiable function of the positions (a centre exactly on the
 surface takes the triangle's normal; no NaN at edges or vertices, in value or gradient).
@@ -62,7 +63,10 @@ class MeshWall:
       tri: [F + 1, 3, 3] each triangle's vertices in the body frame [m] (row F: a far-away
         point, the empty slot's triangle). faces: [F + 1, 3] vertex ids (row F: -3, -4, -5).
       normals: [F + 1, 3] unit normals (v1 - v0) x (v2 - v0) / |.|.
-      centre: [3] the mesh's centre in the body frame [m] (minimum images are about it).
+      centre: [3] the point, in the body frame [m], periodic images are taken about (the
+        particles' minimum image about where it is now): the mesh's centre, or a point whose
+        distance to every particle the tool can touch stays below half the period (the
+        shovel's pivot).
       grid_origin: [3], grid_cell: cell size [m], grid_cells: [cells, C] triangle ids.
       motion: :class:`~jaxregolith.dem.motion.RigidMotion` (or any pytree with its methods).
       period: [3] box periods [m] along periodic directions, 0 along the others.
@@ -227,14 +231,16 @@ def carry_springs(wc: WallContact, hist_t, hist_r, radius, tol_r: float = 0.5):
 
 def mesh_wall(vertices, faces, *, motion: RigidMotion | None = None, radius_max: float,
               reach: float | None = None, n_slots: int = 8, material: str = "tool",
-              torque_center=None, period=(0.0, 0.0, 0.0), cell: float | None = None,
-              dtype=None, name: str = "mesh") -> MeshWall:
+              torque_center=None, period=(0.0, 0.0, 0.0), image_center=None,
+              cell: float | None = None, dtype=None, name: str = "mesh") -> MeshWall:
     """Build a :class:`MeshWall` from ``vertices`` [V, 3] (metres, the pose at t = 0) and
     ``faces`` [F, 3] (checked by :func:`~jaxregolith.dem.mesh.check_mesh`).
 
     ``radius_max``: the largest particle radius [m] (pads the grid). ``reach`` [m]: default
     a quarter of ``radius_max``. ``motion``: default at rest. ``torque_center``: default the
     motion's pivot. ``cell``: the grid's cell [m] (default ``radius_max + reach``).
+    ``image_center``: the body-frame point periodic images are taken about (default: the
+    mesh's bounding-box centre; see :class:`MeshWall`).
     """
     dt = dtype or jax.dtypes.canonicalize_dtype(jnp.float64)
     v = np.asarray(vertices, np.float64)
@@ -258,7 +264,8 @@ def mesh_wall(vertices, faces, *, motion: RigidMotion | None = None, radius_max:
     center = motion.pivot if torque_center is None else jnp.asarray(torque_center, dt)
     a = lambda x: jnp.asarray(x, dt)  # noqa: E731
     return MeshWall(tri=a(tri), faces=jnp.asarray(faces_p), normals=a(nrm),
-                    centre=a(0.5 * (v.min(0) + v.max(0))), grid_origin=a(grid.origin),
+                    centre=a(0.5 * (v.min(0) + v.max(0)) if image_center is None
+                             else image_center), grid_origin=a(grid.origin),
                     grid_cell=a(grid.cell), grid_cells=jnp.asarray(grid.cells), motion=motion,
                     period=a(period), reach=a(reach), torque_center=center,
                     grid_dims=grid.dims, n_slots=int(n_slots), material=material)

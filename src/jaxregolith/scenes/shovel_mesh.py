@@ -108,12 +108,14 @@ class ShovelMotion:
 def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = 24,
                      n_slots: int = 16, dtype=None) -> MeshWall:
     """The scoop of ``body`` as a :class:`MeshWall` moving as ``body`` does (torque about the
-    pivot, the same periodic minimum image)."""
+    pivot, periodic images about the pivot as the analytic scoop's: the scoop is longer than a
+    small bed's period, its reach in the soil is not)."""
     v, f = shovel_triangles(body.shovel, n_arc)
     dt = dtype or jnp.asarray(body.shovel.radius).dtype
     return mesh_wall(v, f, motion=ShovelMotion(body), radius_max=radius_max, n_slots=n_slots,
                      material=body.material, torque_center=body.shovel.pivot,
-                     period=body.period, dtype=dt, name="the paper's shovel as a mesh")
+                     period=body.period, image_center=body.shovel.pivot, dtype=dt,
+                     name="the paper's shovel as a mesh")
 
 
 def write_shovel_mesh(path, shovel: _sh.Shovel, n_arc: int = 24) -> None:
