@@ -8,6 +8,7 @@ the records are what the files say, and a rerun resumes without recomputing.
 
 import json
 import math
+from dataclasses import replace
 
 import jax.numpy as jnp
 import numpy as np
@@ -16,6 +17,7 @@ import pytest
 from jaxregolith import dem
 from jaxregolith.dem.forces import compute_forces, derived_quantities
 from jaxregolith.scenes import shear
+from jaxregolith.errors import InputError
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
 
 # one xdist worker runs each of these modules whole (--dist loadgroup): their fixtures are
@@ -194,3 +196,16 @@ def test_replicate_statistics_cover_every_scalar(tested, tmp_path):
     assert s["cohesion_Pa_mean"] == pytest.approx(result.per_replicate[0][0].cohesion_Pa, rel=1e-12)
     assert s["peak_shear_stresses_Pa_mean"] == [r.peak_Pa for r in result.runs[0]]
     assert s["peak_shear_stresses_Pa_std"] == [0.0, 0.0]
+
+
+def test_a_pour_surface_energy_shares_the_pour_of_the_test_at_that_energy():
+    """Tests at several surface energies with one pour surface energy shear one specimen: the
+    pour's cache key is the key of the test whose own surface energy that is."""
+    base = shear.ShearSpec(scale="tiny")
+    at = lambda g: replace(base, materials=base.mats.with_contact(surface_energy_J_m2=g))  # noqa: E731
+    fixed = [replace(at(g), pour_surface_energy=0.2).validate() for g in (0.0, 0.4)]
+    assert {s.pour_key(0) for s in fixed} == {at(0.2).pour_key(0)}
+    assert at(0.0).pour_key(0) != at(0.2).pour_key(0)  # without it each pours its own
+    assert fixed[0].mats.particle_particle.surface_energy_J_m2 == 0.0  # the test keeps its own
+    with pytest.raises(InputError, match="surface_energy"):
+        replace(base, pour_surface_energy=-1.0).validate()

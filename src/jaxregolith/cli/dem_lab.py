@@ -56,6 +56,9 @@ def register(dem_subparsers) -> None:
                    help="the shear's inertial number, which sets the speed (default 1e-3)")
     p.add_argument("--travel", type=float, default=0.15, metavar="FRACTION",
                    help="shear displacement over the box width (default 0.15)")
+    p.add_argument("--pour-surface-energy", type=float, default=None, metavar="J_M2",
+                   help="pour the specimen with this surface energy (default: the test's), so "
+                        "that tests at several --surface-energy values shear the same packing")
     _add_run_options(p, "every scalar is also given as *_mean and *_std")
     p.set_defaults(func=_shear)
 
@@ -173,7 +176,8 @@ def _shear(args) -> int:
     materials = materials_from_args(args, args.scale)
     spec = ShearSpec(scale=args.scale, bulk_density=density, normal_stresses=_stresses(args),
                      width_d=args.box_width, inertial_number=args.inertial_number,
-                     travel_fraction=args.travel, materials=materials, seed=args.seed)
+                     travel_fraction=args.travel, materials=materials, seed=args.seed,
+                     pour_surface_energy=args.pour_surface_energy)
     with option_names(_OPTIONS):
         spec.validate()
     return finish(args, SceneSpec(spec, replicates=replicates))

@@ -95,6 +95,10 @@ class ShearSpec:
       rolling, cohesion: contact laws.
       seed: the pour's random seed (replicates add their index to it).
       servo_steps: steps between two servo updates (and records).
+      pour_surface_energy: the surface energy [J/m^2] the specimen is poured with (None: the
+        test's). Tests at several surface energies with one value here shear the same packing:
+        with the paper's density method a stickier pour is looser, so changing the surface
+        energy of the pour and of the test together changes packing and cohesion at once.
     """
 
     scale: str = "cpu"
@@ -110,6 +114,7 @@ class ShearSpec:
     cohesion: str = "jkr"
     seed: int = 0
     servo_steps: int = 50
+    pour_surface_energy: float | None = None
 
     def validate(self) -> "ShearSpec":
         get_scale(self.scale)
@@ -133,15 +138,25 @@ class ShearSpec:
                              "way (constant packing, particle density set), choose 'paper'")
         if not (isinstance(self.servo_steps, int) and self.servo_steps >= 1):
             raise InputError(f"servo_steps = {self.servo_steps!r} must be an integer >= 1")
+        if self.pour_surface_energy is not None:
+            self.pour_mats  # the materials' own range check, naming the value
         return self
 
     @property
     def mats(self) -> Materials:
         return self.materials or scale_materials(self.scale)
 
+    @property
+    def pour_mats(self) -> Materials:
+        """The materials the specimen is poured with (:attr:`pour_surface_energy`)."""
+        if self.pour_surface_energy is None:
+            return self.mats
+        return self.mats.with_contact(surface_energy_J_m2=self.pour_surface_energy)
+
     def pour_key(self, replicate: int) -> str:
-        """What a replicate's pour depends on (names its cache file)."""
-        txt = repr((self.scale, self.width_d, self.height_d, self.mats, self.rolling,
+        """What a replicate's pour depends on (names its cache file: a test whose pour
+        materials equal another test's materials shares that test's pour)."""
+        txt = repr((self.scale, self.width_d, self.height_d, self.pour_mats, self.rolling,
                     self.cohesion, self.seed + replicate))
         return hashlib.sha1(txt.encode()).hexdigest()[:12]
 
@@ -224,12 +239,13 @@ def prepare_specimen(spec: ShearSpec, replicate: int = 0, cache_dir=None, progre
     n = _bed.particle_count(bspec)
     r = _bed.sample_radii(key_r, n, bspec, dtype)
     x, top = _bed.lattice_positions(key_x, n, bspec, dtype=dtype)
-    params = spec.mats.to_params(gravity=(0.0, 0.0, -PREP_GRAVITY), dtype=dtype)
+    mats = spec.pour_mats
+    params = mats.to_params(gravity=(0.0, 0.0, -PREP_GRAVITY), dtype=dtype)
     dt = dem.suggest_timestep(params, r, s.dt_fraction)
     z_top = top + 2 * d_max
     box = dem.Box((0.0, 0.0, 0.0), (width, width, z_top), (False, False, False))
     skin = None if s.skin_r is None else s.skin_r * float(jnp.max(r))
-    cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling, cohesion=spec.mats.cohesion_law(spec.cohesion),
+    cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling, cohesion=mats.cohesion_law(spec.cohesion),
                           skin=skin, wall_lists=False)
     walls = _walls(width, 0.5 * height, z_top, dtype)
     state = dem.init_state(dem.make_particles(x, r), params, cfg, walls)
