@@ -181,6 +181,7 @@ def test_slots_keep_their_triangle_while_in_reach():
         for tri in [t for t in where if t not in s]:
             del where[tri]  # left reach: it may come back in any slot
     assert len(where) > 0
+    assert assign._cache_size() == 1  # one compile for every position and assignment
 
 
 def test_slot_overflow_stops_the_run_with_what_to_do():
