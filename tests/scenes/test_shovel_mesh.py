@@ -60,6 +60,11 @@ def test_the_mesh_moves_and_touches_as_the_analytic_scoop(body, t):
     slots, need = wall.assign_slots(wall.empty_slots(n), x, rad, ta)
     assert int(need) <= wall.n_slots
     cm = wall.contacts(x, rad, ta, slots)
+    # the engine's one-pass path reuses the assignment's closest points: the same contacts
+    s1, n1, c1 = wall.slot_contacts(wall.empty_slots(n), x, rad, ta)
+    assert np.array_equal(np.asarray(s1), np.asarray(slots)) and int(n1) == int(need)
+    for a, b in zip(c1, cm):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-15)
     ca = body.contacts(x, rad, ta)
 
     def hertz(c):

@@ -300,10 +300,9 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
     slotted = slots is not None and hasattr(wall, "assign_slots")
     if slotted:
         prev = slots if sel is None else slots[sel]
-        new_slots, needed = wall.assign_slots(prev, pos_w, rad_w, t)
+        new_slots, needed, wc = wall.slot_contacts(prev, pos_w, rad_w, t)
         same = (new_slots == prev)[None]
         hist_t, hist_r = jnp.where(same, hist_t, 0.0), jnp.where(same, hist_r, 0.0)
-        wc = wall.contacts(pos_w, rad_w, t, new_slots)
         hist_t, hist_r = wall.carry_springs(wc, hist_t, hist_r, rad_w)
         if sel is not None:  # unlisted particles hold no triangle
             new_slots = jnp.full_like(slots, wall.n_triangles).at[cand].set(new_slots,

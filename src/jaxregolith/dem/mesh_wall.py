@@ -3,7 +3,8 @@
 :class:`MeshWall` is a wall of the engine (:class:`~jaxregolith.dem.boundaries.Wall`) with
 *slots that remember their triangle*: each particle has ``n_slots`` contact slots, and slot
 ``s`` holds one triangle id (or none) from step to step. The engine keeps the slots in the
-state (``DEMState.wall_slots``) and, every step, calls :meth:`MeshWall.assign_slots`:
+state (``DEMState.wall_slots``) and, every step, calls :meth:`MeshWall.slot_contacts`
+(:meth:`MeshWall.assign_slots`, then the contacts from the same closest points):
 
 1. a slot keeps its triangle while the particle is within reach of it (its surface distance
    below ``radius + reach``), so the Mindlin and rolling springs of a lasting contact stay
@@ -126,10 +127,23 @@ class MeshWall:
 
         Returns (slots [N, S] int32, needed: the most triangles any particle had within reach).
         """
-        f = self.n_triangles
         _, q, _, _ = self._body_coords(pos, t)
+        slots, needed, _ = self._assign(prev, q, radius)
+        return slots, needed
+
+    def slot_contacts(self, prev, pos, radius, t):
+        """:meth:`assign_slots` and :meth:`contacts` in one pass (what the engine calls each
+        step): the closest points found while assigning are the contacts' own, not found
+        twice. Returns (slots, needed, WallContact)."""
+        body = self._body_coords(pos, t)
+        slots, needed, geom = self._assign(prev, body[1], radius)
+        return slots, needed, self._contacts(pos, radius, t, slots, body, geom)
+
+    def _assign(self, prev, q, radius):
+        """Slots, need, and the slots' (d2, closest point, region) in the body frame."""
+        f = self.n_triangles
         reach2 = (radius + self.reach) ** 2                                 # [N]
-        d2_prev, _, _ = self._distance(q, prev)
+        d2_prev, cp_prev, reg_prev = self._distance(q, prev)
         keep = (prev < f) & (d2_prev < reach2[:, None])
         kept = jnp.where(keep, prev, f)
         dims = jnp.asarray(self.grid_dims, jnp.int32)
@@ -138,7 +152,7 @@ class MeshWall:
         ijk = jnp.clip(ijk, 0, dims - 1)
         flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         cand = jnp.where(inside[:, None], self.grid_cells[flat], f)         # [N, C]
-        d2_c, _, _ = self._distance(q, cand)
+        d2_c, cp_c, reg_c = self._distance(q, cand)
         near = (cand < f) & (d2_c < reach2[:, None])
         is_new = near & ~jnp.any(cand[:, :, None] == kept[:, None, :], axis=2)
         free = kept == f
@@ -147,17 +161,34 @@ class MeshWall:
         match = (free[:, :, None] & is_new[:, None, :]
                  & (rank_free[:, :, None] == rank_new[:, None, :]))         # [N, S, C]
         fill = jnp.sum(jnp.where(match, cand[:, None, :], 0), axis=2, dtype=jnp.int32)
-        slots = jnp.where(jnp.any(match, axis=2), fill, kept).astype(jnp.int32)
+        filled = jnp.any(match, axis=2)
+        slots = jnp.where(filled, fill, kept).astype(jnp.int32)
         needed = jnp.max(jnp.sum(keep, axis=1) + jnp.sum(is_new, axis=1), initial=0)
-        return slots, needed.astype(jnp.int32)
+        # each slot's geometry: the candidate that filled it, the kept triangle's, or the empty
+        # slot's far point (what _distance gives for triangle F: its vertex, region 4)
+        pick = lambda xc, xp, xf: jnp.where(  # noqa: E731
+            filled.reshape(filled.shape + (1,) * (xc.ndim - 2)),
+            jnp.sum(jnp.where(match.reshape(match.shape + (1,) * (xc.ndim - 2)),
+                              xc[:, None], 0), axis=2, dtype=xc.dtype),
+            jnp.where(keep.reshape(keep.shape + (1,) * (xc.ndim - 2)), xp, xf))
+        cp_far = jnp.broadcast_to(self.tri[f, 0], cp_prev.shape)
+        d2_far = jnp.sum((cp_far - q[:, None, :]) ** 2, axis=-1)
+        d2 = pick(d2_c, d2_prev, d2_far)
+        cp_b = pick(cp_c, cp_prev, cp_far)
+        region = pick(reg_c, reg_prev, jnp.full_like(reg_prev, 4)).astype(reg_prev.dtype)
+        return slots, needed.astype(jnp.int32), (d2, cp_b, region)
 
     def contacts(self, pos, radius, t, slots=None) -> WallContact:
         """The contacts of the slots' triangles (``slots`` [N, S]; None: none assigned)."""
-        f = self.n_triangles
         if slots is None:
             slots = self.empty_slots(pos.shape[0])
-        x, q, rot, c = self._body_coords(pos, t)
-        d2, cp_b, region = self._distance(q, slots)
+        body = self._body_coords(pos, t)
+        return self._contacts(pos, radius, t, slots, body, self._distance(body[1], slots))
+
+    def _contacts(self, pos, radius, t, slots, body, geom) -> WallContact:
+        f = self.n_triangles
+        x, q, rot, c = body
+        d2, cp_b, region = geom
         occupied = slots < f
         cp = cp_b @ rot.T + c                                              # world [N, S, 3]
         d = cp - x[:, None, :]
