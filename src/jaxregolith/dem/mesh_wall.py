@@ -143,18 +143,22 @@ class MeshWall:
         """Slots, need, and the slots' (d2, closest point, region) in the body frame."""
         f = self.n_triangles
         reach2 = (radius + self.reach) ** 2                                 # [N]
-        d2_prev, cp_prev, reg_prev = self._distance(q, prev)
-        keep = (prev < f) & (d2_prev < reach2[:, None])
-        kept = jnp.where(keep, prev, f)
         dims = jnp.asarray(self.grid_dims, jnp.int32)
         ijk = jnp.floor((q - self.grid_origin) / self.grid_cell).astype(jnp.int32)
         inside = jnp.all((ijk >= 0) & (ijk < dims), axis=1)
         ijk = jnp.clip(ijk, 0, dims - 1)
         flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         cand = jnp.where(inside[:, None], self.grid_cells[flat], f)         # [N, C]
+        # every triangle within reach of a particle is listed in the particle's cell (the
+        # grid pads each triangle's box by r_max + reach), so the candidates' closest points
+        # are the only ones needed: a slot keeps its triangle if it is a candidate within reach
         d2_c, cp_c, reg_c = self._distance(q, cand)
-        near = (cand < f) & (d2_c < reach2[:, None])
-        is_new = near & ~jnp.any(cand[:, :, None] == kept[:, None, :], axis=2)
+        near = (cand < f) & (d2_c < reach2[:, None])                        # [N, C]
+        held = ((prev[:, :, None] == cand[:, None, :]) & near[:, None, :]
+                & (prev < f)[:, :, None])                                   # [N, S, C]
+        keep = jnp.any(held, axis=2)
+        kept = jnp.where(keep, prev, f)
+        is_new = near & ~jnp.any(held, axis=1)
         free = kept == f
         rank_new = jnp.cumsum(is_new, axis=1) - 1
         rank_free = jnp.cumsum(free, axis=1) - 1
@@ -163,19 +167,23 @@ class MeshWall:
         fill = jnp.sum(jnp.where(match, cand[:, None, :], 0), axis=2, dtype=jnp.int32)
         filled = jnp.any(match, axis=2)
         slots = jnp.where(filled, fill, kept).astype(jnp.int32)
-        needed = jnp.max(jnp.sum(keep, axis=1) + jnp.sum(is_new, axis=1), initial=0)
-        # each slot's geometry: the candidate that filled it, the kept triangle's, or the empty
-        # slot's far point (what _distance gives for triangle F: its vertex, region 4)
-        pick = lambda xc, xp, xf: jnp.where(  # noqa: E731
-            filled.reshape(filled.shape + (1,) * (xc.ndim - 2)),
-            jnp.sum(jnp.where(match.reshape(match.shape + (1,) * (xc.ndim - 2)),
-                              xc[:, None], 0), axis=2, dtype=xc.dtype),
-            jnp.where(keep.reshape(keep.shape + (1,) * (xc.ndim - 2)), xp, xf))
-        cp_far = jnp.broadcast_to(self.tri[f, 0], cp_prev.shape)
+        needed = jnp.max(jnp.sum(near, axis=1), initial=0)
+        # each slot's geometry: its candidate's (kept or filled: one candidate per slot), or
+        # the empty slot's far point (what _distance gives for triangle F: its vertex, region 4)
+        sel = held | match                                                  # [N, S, C]
+        occupied = keep | filled
+
+        def pick(xc, xf):
+            extra = (1,) * (xc.ndim - 2)
+            got = jnp.sum(jnp.where(sel.reshape(sel.shape + extra), xc[:, None], 0), axis=2,
+                          dtype=xc.dtype)
+            return jnp.where(occupied.reshape(occupied.shape + extra), got, xf)
+
+        cp_far = jnp.broadcast_to(self.tri[f, 0], q.shape[:1] + (self.n_slots, 3))
         d2_far = jnp.sum((cp_far - q[:, None, :]) ** 2, axis=-1)
-        d2 = pick(d2_c, d2_prev, d2_far)
-        cp_b = pick(cp_c, cp_prev, cp_far)
-        region = pick(reg_c, reg_prev, jnp.full_like(reg_prev, 4)).astype(reg_prev.dtype)
+        d2 = pick(d2_c, d2_far)
+        cp_b = pick(cp_c, cp_far)
+        region = pick(reg_c, jnp.full(slots.shape, 4, reg_c.dtype)).astype(reg_c.dtype)
         return slots, needed.astype(jnp.int32), (d2, cp_b, region)
 
     def contacts(self, pos, radius, t, slots=None) -> WallContact:
