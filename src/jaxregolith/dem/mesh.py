@@ -23,6 +23,7 @@ v0, v1, v2.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -184,6 +185,33 @@ class MeshGrid:
     pad: float
 
 
+def _distance_np(p, t):
+    """Distance [M] from points ``p`` [M, 3] to triangles ``t`` [M, 3, 3], in float64 numpy
+    (Ericson's regions, as :func:`closest_point`; used only when the grid is built)."""
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    dot = lambda x, y: np.einsum("ij,ij->i", x, y)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4, d5, d6 = dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        v_ = np.where(den != 0, vb / den, 0.0)
+        w_ = np.where(den != 0, vc / den, 0.0)
+        q = a + ab * v_[:, None] + ac * w_[:, None]                      # face
+        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
+        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
+        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
+    q = np.where((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), (b + (c - b) * t_bc[:, None]).T, q.T).T
+    q = np.where((vb <= 0) & (d2 >= 0) & (d6 <= 0), (a + ac * t_ac[:, None]).T, q.T).T
+    q = np.where((vc <= 0) & (d1 >= 0) & (d3 <= 0), (a + ab * t_ab[:, None]).T, q.T).T
+    q = np.where((d6 >= 0) & (d5 <= d6), c.T, q.T).T
+    q = np.where((d3 >= 0) & (d4 <= d3), b.T, q.T).T
+    q = np.where((d1 <= 0) & (d2 <= 0), a.T, q.T).T
+    return np.linalg.norm(p - q, axis=1)
+
+
 def build_grid(vertices, faces, pad: float, *, cell: float | None = None,
                max_entries: int = 4_000_000) -> MeshGrid:
     """The grid of :class:`MeshGrid` with cells of ``cell`` [m] (default: ``pad``, coarsened
@@ -208,6 +236,12 @@ def build_grid(vertices, faces, pad: float, *, cell: float | None = None,
         ix = i0[tri, 0] + k // (sy * sz)
         iy = i0[tri, 1] + (k // sz) % sy
         iz = i0[tri, 2] + k % sz
+        # keep a pair only if the triangle can be within pad of some point of the cell: its
+        # distance to the cell's centre at most pad + the half diagonal (the bounding boxes
+        # alone list slanted triangles in many cells they cannot reach)
+        centre = origin + (np.stack([ix, iy, iz], axis=1) + 0.5) * h
+        near = _distance_np(centre, v[f[tri]]) <= pad + 0.5 * math.sqrt(3.0) * h * (1 + 1e-9)
+        tri, ix, iy, iz = tri[near], ix[near], iy[near], iz[near]
         flat = (ix * dims[1] + iy) * dims[2] + iz
         n_cells = int(np.prod(dims))
         occ = np.bincount(flat, minlength=n_cells)
