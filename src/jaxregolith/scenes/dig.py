@@ -3,8 +3,8 @@ its checkpoints, and the measurements.
 
 :func:`run_sweep` is the entry point. It is cut into
 
-* :func:`_setup` -- engine parameters, the shovel, the box, the configuration, the culled and
-  kept particles, the parking angle and the step counts (a :class:`_Rig`);
+* :func:`setup_rig` -- engine parameters, the shovel, the box, the configuration, the culled and
+  kept particles, the parking angle and the step counts (a :class:`Rig`);
 * :class:`SweepCheckpoint` -- the state and everything measured so far in one file, replaced
   atomically, so that a run stopped at any moment resumes from the last completed interval;
 * :func:`_loop` -- the sample intervals, each a stretch of the engine's ``simulate`` with the
@@ -48,9 +48,9 @@ from jaxregolith.scenes.bed import Bed
 from jaxregolith.scenes.culling import WallLists, parking_angle, select_particles
 from jaxregolith.scenes.excavation import APPROACH_SPEEDUP, ExcavationScene, scene_params
 from jaxregolith.scenes.shovel_body import ShovelBody
-from jaxregolith.scenes.shovel_mesh import shovel_mesh_wall
+from jaxregolith.scenes.shovel_mesh import mesh_reach, shovel_mesh_wall
 
-__all__ = ["SweepResult", "SweepCheckpoint", "run_sweep"]
+__all__ = ["SweepResult", "SweepCheckpoint", "run_sweep", "Rig", "setup_rig"]
 
 
 @dataclass
@@ -114,8 +114,8 @@ class SweepResult:
 
 
 @dataclass
-class _Rig:
-    """What the loop and the measurements need, built once by :func:`_setup`."""
+class Rig:
+    """What the loop and the measurements need, built once by :func:`setup_rig`."""
 
     scene: ExcavationScene
     bed: Bed
@@ -157,7 +157,7 @@ class _Rig:
                                            -self.scene.entry_angle))
 
 
-def _setup(scene: ExcavationScene, bed: Bed, dtype) -> _Rig:
+def setup_rig(scene: ExcavationScene, bed: Bed, dtype) -> Rig:
     params = scene_params(scene, bed.particle_density, dtype=dtype)
     shovel = _sh.paper_shovel(scene.entry_angle, surface_z=bed.surface_z,
                               pivot_xy=(0.5 * bed.length, 0.5 * bed.width),
@@ -185,14 +185,17 @@ def _setup(scene: ExcavationScene, bed: Bed, dtype) -> _Rig:
                       theta_park=jnp.asarray(theta_park, dtype),
                       approach_speedup=jnp.asarray(APPROACH_SPEEDUP, dtype))
     if scene.tool == "mesh":  # the same scoop and schedule, as the engine's mesh wall
-        body = shovel_mesh_wall(body, float(np.max(bed.radius)), dtype=dtype)
+        r_max = float(np.max(bed.radius))
+        reach = mesh_reach(r_max, cfg.wall_range)
+        body = shovel_mesh_wall(body, r_max, reach=reach, cell=0.5 * (r_max + reach),
+                                dtype=dtype)
     walls = (floor(0.0, dtype=dtype), body)
     lists = WallLists(scene, bed, shovel, radius[idx], mobile[idx], dtype)
     sweep_t = 2.0 * scene.entry_angle / scene.angular_speed
     # whole sample intervals that end at (or within one step before) theta = +alpha
     n_samples = max(int(round(math.degrees(2.0 * scene.entry_angle) / scene.sample_deg)), 1)
     seg = max(int(math.floor(sweep_t / n_samples / dt)), 1)
-    return _Rig(scene, bed, dtype, params, shovel, cfg, walls, lists, idx, mobile, kept,
+    return Rig(scene, bed, dtype, params, shovel, cfg, walls, lists, idx, mobile, kept,
                 theta_park, n_relax, n_approach, seg, n_samples)
 
 
@@ -258,7 +261,7 @@ class SweepCheckpoint:
 # ---------------------------------------------------------------------------------------------
 
 
-def _loop(rig: _Rig, prog: _Progress, save, *, progress, on_sample, snapshot,
+def _loop(rig: Rig, prog: _Progress, save, *, progress, on_sample, snapshot,
           stop_after_samples, every_samples, every_s) -> _Progress:
     """Run the sample intervals from ``prog.done``; ``save(prog)`` checkpoints. Returns the
     progress at the end (all intervals, or ``stop_after_samples``)."""
@@ -308,7 +311,7 @@ def _loop(rig: _Rig, prog: _Progress, save, *, progress, on_sample, snapshot,
 # ---------------------------------------------------------------------------------------------
 
 
-def _measure_sweep(rig: _Rig, prog: _Progress, total_s: float) -> SweepResult:
+def _measure_sweep(rig: Rig, prog: _Progress, total_s: float) -> SweepResult:
     scene, bed, shovel, dtype = rig.scene, rig.bed, rig.shovel, rig.dtype
     tool = _sh.paper_dimensions()
     k = np.arange(prog.done)
@@ -393,7 +396,7 @@ def run_sweep(scene: ExcavationScene, bed: Bed, *, checkpoint_dir=None,
     if not (isinstance(checkpoint_every_samples, int) and checkpoint_every_samples >= 1):
         raise InputError(f"checkpoint_every_samples = {checkpoint_every_samples!r} must be an "
                          "integer >= 1")
-    rig = _setup(scene, bed, dtype)
+    rig = setup_rig(scene, bed, dtype)
     ckpt = None if checkpoint_dir is None else SweepCheckpoint(checkpoint_dir, scene, bed)
     prog = None if ckpt is None else ckpt.load()
 

@@ -11,7 +11,7 @@ approach, then ``omega``); :func:`shovel_mesh_wall` puts the two together as an 
 (STL for LIGGGHTS' ``fix mesh/surface``, OBJ, ...).
 
 A facet is a chord of the cylinder: it lies inside the analytic plate by at most the sagitta
-``L (1 - cos(Phi / (2 n_arc)))`` (22 um for ``n_arc = 24``), which bounds the geometric
+``L (1 - cos(Phi / (2 n_arc)))`` (5.5 um for the default :data:`N_ARC` = 48), which bounds the geometric
 difference of the two tools.
 """
 
@@ -29,7 +29,20 @@ from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.shovel_body import ShovelBody
 
 __all__ = ["shovel_triangles", "ShovelMotion", "shovel_mesh_wall", "write_shovel_mesh",
-           "sagitta"]
+           "sagitta", "N_ARC", "mesh_reach"]
+
+#: Facets along the cutting plate's arc. Their sagitta (5.5 um at 48 for the paper's L = 0.205 m)
+#: must stay well below the contacts' overlaps (a few um with Table 5's soft spheres): on one
+#: tiny bed, the torque of the first 50 steps after entry was 2.8 % below the analytic scoop's
+#: with 24 facets (22 um sagitta) and 0.13 % below with 48 (0.02 % with 96).
+N_ARC = 48
+
+
+def mesh_reach(radius_max: float, wall_range: float = 0.0) -> float:
+    """The slots' reach [m] for the excavation's mesh scoop: the JKR range ``wall_range`` plus
+    5 % of the largest radius (the slots are assigned every step, so the reach need only cover
+    a step's motion, micrometres; a smaller reach holds fewer triangles per particle)."""
+    return float(wall_range) + 0.05 * float(radius_max)
 
 
 def sagitta(shovel: _sh.Shovel, n_arc: int) -> float:
@@ -37,8 +50,10 @@ def sagitta(shovel: _sh.Shovel, n_arc: int) -> float:
     return float(shovel.radius) * (1.0 - math.cos(float(shovel.arc_angle) / (2 * n_arc)))
 
 
-def shovel_triangles(shovel: _sh.Shovel, n_arc: int = 24, n_radial: int = 2):
-    """(vertices [V, 3], faces [F, 3]) of the scoop at ``theta = 0`` in world coordinates [m],
+def shovel_triangles(shovel: _sh.Shovel, n_arc: int = N_ARC, n_radial: int = 2,
+                     theta: float = 0.0):
+    """(vertices [V, 3], faces [F, 3]) of the scoop at rotation ``theta`` [rad] (default 0) in
+    world coordinates [m],
     vertices shared between the plates (a grid in (phi, y) on the cutting plate, (phi, r) on
     the side plates, (r, y) on the pushing plate, meeting on common edges)."""
     L, h = float(shovel.radius), float(shovel.push_height)
@@ -69,7 +84,7 @@ def shovel_triangles(shovel: _sh.Shovel, n_arc: int = 24, n_radial: int = 2):
     for r in range(n_radial):  # pushing plate at phi = -Phi, across y
         quad(vid(r, 0, 0), vid(r + 1, 0, 0), vid(r + 1, 0, 1), vid(r, 0, 1))
     q = jnp.asarray(np.array(verts), jnp.asarray(shovel.radius).dtype)
-    world = np.asarray(_sh.from_local(shovel, jnp.zeros((), q.dtype), q))
+    world = np.asarray(_sh.from_local(shovel, jnp.asarray(theta, q.dtype), q))
     return world, np.asarray(faces, np.int64)
 
 
@@ -105,20 +120,24 @@ class ShovelMotion:
         return jnp.stack([-rate * d[..., 2], jnp.zeros_like(d[..., 1]), rate * d[..., 0]], -1)
 
 
-def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = 24,
-                     n_slots: int = 16, dtype=None) -> MeshWall:
+def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = N_ARC,
+                     n_slots: int = 12, reach: float | None = None, cell: float | None = None,
+                     dtype=None) -> MeshWall:
     """The scoop of ``body`` as a :class:`MeshWall` moving as ``body`` does (torque about the
     pivot, periodic images about the pivot as the analytic scoop's: the scoop is longer than a
-    small bed's period, its reach in the soil is not)."""
+    small bed's period, its reach in the soil is not). ``reach``, ``cell``: the wall's
+    (:func:`~jaxregolith.dem.mesh_wall.mesh_wall`; the excavation passes :func:`mesh_reach`
+    and half the grid's padding, which list fewer triangles per cell)."""
     v, f = shovel_triangles(body.shovel, n_arc)
     dt = dtype or jnp.asarray(body.shovel.radius).dtype
     return mesh_wall(v, f, motion=ShovelMotion(body), radius_max=radius_max, n_slots=n_slots,
+                     reach=reach, cell=cell,
                      material=body.material, torque_center=body.shovel.pivot,
                      period=body.period, image_center=body.shovel.pivot, dtype=dt,
                      name="the paper's shovel as a mesh")
 
 
-def write_shovel_mesh(path, shovel: _sh.Shovel, n_arc: int = 24) -> None:
+def write_shovel_mesh(path, shovel: _sh.Shovel, n_arc: int = N_ARC) -> None:
     """Write the scoop at ``theta = 0`` to ``path`` (format by suffix, metres)."""
     from jaxregolith.io.mesh import write_mesh
 
