@@ -26,7 +26,7 @@ from jaxregolith.dem.driver import simulate
 from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.shovel_body import ShovelBody
 
-__all__ = ["select_particles", "parking_angle", "WallLists"]
+__all__ = ["select_particles", "parking_angle", "WallLists", "list_capacity"]
 
 
 def _period(bed) -> np.ndarray:
@@ -68,6 +68,14 @@ def parking_angle(shovel, bed, radius, kept, dtype, step_deg: float = 0.25):
     raise RuntimeError("no parking angle clear of the bed was found within 100 deg")
 
 
+def list_capacity(size: int) -> int:
+    """The padded length of a candidate list of ``size`` particles: the smallest rung of the
+    ladder round(8 * sqrt(2)^k) holding 1.25 x ``size`` (at least 8)."""
+    need = 1.25 * max(int(size), 8)
+    k = max(math.ceil(2.0 * math.log2(need / 8.0) - 1e-9), 0)
+    return int(round(8.0 * 2.0 ** (k / 2.0)))
+
+
 class WallLists:
     """The scoop's and the floor's candidate lists for each stretch of a sweep (skip the
     particle--tool tests that cannot touch; :attr:`ExcavationScene.wall_list_margin_d`).
@@ -78,8 +86,11 @@ class WallLists:
     those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
     (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
-    the margin doubled. One capacity per wall for the whole run (1.25 x its first list, grown
-    when a stretch needs more: one compile per growth).
+    the margin doubled. Each stretch's list is padded to :func:`list_capacity` of its size, a
+    rung of a sqrt(2) ladder: one compile per rung a run uses (a few), and a stretch redone with
+    a wide margin does not leave every later stretch testing that wide list (with one capacity
+    for the whole run, grown and never shrunk, a CPU-scale dig tested 3,040 particles against
+    the scoop every step where its lists held 688 on average).
     """
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
@@ -119,8 +130,7 @@ class WallLists:
         gaps = self._gaps(pos, th0, th1)
         ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
         for k, i in enumerate(ids):
-            if self.capacity[k] is None or i.size > self.capacity[k]:
-                self.capacity[k] = int(math.ceil(1.25 * max(i.size, 8)))
+            self.capacity[k] = min(list_capacity(i.size), max(self.n, 1))
         self.sizes.append(ids[1].size)
         ref = jnp.asarray(pos, self.dtype)
         return tuple(replace(w, candidates=self._padded(i, c), ref_pos=ref,
