@@ -7,7 +7,9 @@ them), before JAX's first computation.
 
 Exit status: 0 on success; 2 for input the user got wrong (an
 :class:`~jaxregolith.errors.InputError`, of which :class:`CLIError` is one), printed as one line
-``jaxregolith <sub-command>: error: <message>``; 130 when interrupted (Ctrl-C, SIGINT) and 143 on
+``jaxregolith <sub-command>: error: <message>``; 3 for a simulation the engine stopped with
+a reason (a diverging step, a mesh wall's contact slots overflowing), printed as one line
+``jaxregolith <sub-command>: stopped: <message>``; 130 when interrupted (Ctrl-C, SIGINT) and 143 on
 SIGTERM -- both raised as exceptions in the main thread, so that a long run saves its
 checkpoint on the way out (``dem excavate`` resumes from it when run again). Any other
 exception is a bug and keeps its traceback (status 1).
@@ -26,6 +28,7 @@ from jaxregolith import __version__
 from jaxregolith._xla import cpu_devices
 from jaxregolith.cli import calibrate, dem, predict, sweep
 from jaxregolith.cli._common import CLIError, OneLineParser
+from jaxregolith.dem.driver import DEMDivergenceError, SlotOverflowError
 from jaxregolith.errors import InputError
 
 __all__ = ["CLIError", "Terminated", "build_parser", "main"]
@@ -90,6 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
+    except (DEMDivergenceError, SlotOverflowError) as exc:
+        print(f"{name}: stopped: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
