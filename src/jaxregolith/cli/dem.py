@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import time
 
-from jaxregolith.cli import dem_excavate, dem_lab, dem_materials, dem_run
+from jaxregolith.cli import dem_excavate, dem_export, dem_lab, dem_materials, dem_run
 from jaxregolith.cli._common import check_output_file
 from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
@@ -66,6 +66,7 @@ def register(subparsers) -> None:
     dem_materials.register(dem_sub)
     dem_lab.register(dem_sub)
     dem_run.register(dem_sub)
+    dem_export.register(dem_sub)
 
 
 def _runners():
