@@ -332,3 +332,32 @@ def test_prefix_of_the_pair_blocks_gives_the_same_run(monkeypatch, fractions):
                                atol=1e-18)
     np.testing.assert_allclose(out.wall_force, ref_out.wall_force, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(out.n_contacts, ref_out.n_contacts)
+
+
+def test_wall_torque_leaves_out_rolling_torque_unless_asked():
+    """EDEM's default (and LIGGGHTS'): a wall's torque is that of its contacts' forces; with
+    wall_rolling_torque=True it also takes the reaction of their rolling torques. The particle
+    moves the same either way."""
+    mu_r = 0.3
+    params = uniform_params(restitution=0.5, static_friction=0.5, rolling_friction=mu_r,
+                            gravity=(0.0, 0.0, -9.81))
+    m, _ = dem.mass_and_inertia(RADIUS, 2900.0)
+    e_star, _ = dem.effective_moduli(params.particle, params.particle)
+    w = float(m) * 9.81
+    d_eq = (3 * w / (4 * float(e_star) * math.sqrt(RADIUS))) ** (2 / 3)
+    parts = dem.make_particles(jnp.asarray([[0.004, 0.007, RADIUS - d_eq]]), RADIUS,
+                               omega=jnp.asarray([[0.0, 50.0, 0.0]]))
+    walls = (dem.floor(0.0),)
+    out = {}
+    for flag in (False, True):
+        cfg = dem.make_config(1.5e-5, BOX, [RADIUS], params, rolling="cdt",
+                              wall_rolling_torque=flag)
+        res = dem.simulate(dem.init_state(parts, params, cfg, walls), params, cfg, walls, 3)
+        out[flag] = res
+    np.testing.assert_array_equal(np.asarray(out[False].state.particles.pos),
+                                  np.asarray(out[True].state.particles.pos))
+    diff = out[True].outputs.wall_torque[0, 0] - out[False].outputs.wall_torque[0, 0]
+    # CDT: the particle's rolling torque is -mu_r R |F_n| along its spin (+y), the wall's
+    # reaction the opposite; F_n is the elastic force at the equilibrium overlap, about the weight
+    f_n = 4.0 / 3.0 * float(e_star) * math.sqrt(RADIUS) * d_eq ** 1.5
+    np.testing.assert_allclose(diff, [0.0, mu_r * RADIUS * f_n, 0.0], rtol=1e-3, atol=1e-15)

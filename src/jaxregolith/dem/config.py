@@ -109,7 +109,8 @@ class DEMConfig:
 
 def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohesion="none",
                 friction=True, damping=True, skin=None, check_dt=True,
-                pair_blocks=None, wall_lists=True, devices=None) -> DEMConfig:
+                pair_blocks=None, wall_lists=True, devices=None,
+                wall_rolling_torque=False) -> DEMConfig:
     """Build a :class:`DEMConfig` from concrete radii and parameters.
 
     The cut-off is 2 R_max (+ the largest JKR range with ``cohesion="jkr"``); the default skin
@@ -125,10 +126,11 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     within reach (:class:`DEMConfig`). ``devices``: how many local devices share the
     particle--particle force loop (:class:`DEMConfig`); default: all of a CPU backend's
     devices (one unless the process asked XLA for more, :func:`jaxregolith.cpu_devices`), 1 on
-    an accelerator.
+    an accelerator. ``wall_rolling_torque``: :class:`~.contact.Features` (default False, as
+    EDEM and LIGGGHTS: a wall's torque leaves out its contacts' rolling torques).
     """
     features = Features(friction=bool(friction), damping=bool(damping), rolling=rolling,
-                        cohesion=cohesion)
+                        cohesion=cohesion, wall_rolling_torque=bool(wall_rolling_torque))
     radius = np.asarray(radius, np.float64)
     r_max = float(radius.max())
     check_range("radius", radius, 0.0, 10.0, unit="m", lo_open=True)

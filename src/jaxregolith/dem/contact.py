@@ -111,12 +111,18 @@ class Features:
       damping: restitution damping (normal and tangential).
       rolling: ``"none"``, ``"cdt"`` (constant directional torque) or ``"epsd"``.
       cohesion: ``"none"`` (Hertz) or ``"jkr"`` (EDEM's JKR).
+      wall_rolling_torque: whether the torque a wall reports includes the reaction of its
+        contacts' rolling-friction torques. False (default) as EDEM since 2018 (its "Apply the
+        torque resulting from the rolling friction model to the Geometry elements" is off by
+        default: it makes the tool torque depend on the mesh size) and LIGGGHTS; the particles'
+        motion is the same either way (docs/dem-contact-laws.md).
     """
 
     friction: bool = True
     damping: bool = True
     rolling: str = "none"
     cohesion: str = "none"
+    wall_rolling_torque: bool = False
 
     def __post_init__(self):
         if self.rolling not in ROLLING_MODELS:

@@ -342,7 +342,7 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
     center = jnp.asarray(wall.torque_center, dtype)
     body_f = -jnp.sum(fw, axis=(1, 2))
     body_t = -jnp.sum(cross(point - center[:, None, None], fw), axis=(1, 2))
-    if features.rolling != "none":
+    if features.rolling != "none" and features.wall_rolling_torque:
         body_t = body_t - jnp.sum(wres.torque_r, axis=(1, 2))
     max_overlap = jnp.max(jnp.where(wres.active, wc.overlap, 0.0))
     return (force, torque, (new_t, new_r), body_f, body_t, max_overlap, untested,
