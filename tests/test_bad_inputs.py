@@ -467,12 +467,22 @@ DEM_RUN = [
     (["{d}/valid.toml"], "the following arguments are required: --out"),
 ]
 
+#: ``dem export-liggghts`` with these arguments (the ``scenes`` fixture's files).
+DEM_EXPORT = [
+    (["{d}/none.toml", "{d}/o"], "scene file {d}/none.toml does not exist"),
+    (["{d}/shear.toml", "{d}/o"], "export-liggghts exports an excavation scene"),
+    (["{d}/valid.toml", "{good}"], "DIR {good}: exists and is not a directory"),
+    (["{d}/valid.toml", "{d}/o", "--bed-cache", "{d}/nowhere"], "--bed-cache {d}/nowhere: no such folder"),
+    (["{d}/valid.toml"], "the following arguments are required: DIR"),
+]
+
 
 @pytest.fixture
 def scenes(inputs):
     """``inputs`` with a valid scene ({d}/valid.toml) and materials file ({d}/materials.toml)."""
     d = Path(inputs["d"])
     (d / "valid.toml").write_text(_exc())
+    (d / "shear.toml").write_text(_SHEAR + 'state = "loose"\n')
     (d / "materials.toml").write_text(tomli_w.dumps(scale_materials("tiny").to_dict()))
     return inputs
 
@@ -533,6 +543,13 @@ def test_dem_study_rejects(argv, needle, inputs, capsys):
 def test_dem_run_rejects(argv, needle, scenes, capsys):
     line = check_bad_input(["dem", "run", *_fill(argv, scenes)], capsys, Path(scenes["d"]),
                            prefix="jaxregolith dem run: error:")
+    assert needle.format(**scenes) in line
+
+
+@pytest.mark.parametrize("argv, needle", DEM_EXPORT, ids=_ids)
+def test_dem_export_liggghts_rejects(argv, needle, scenes, capsys):
+    line = check_bad_input(["dem", "export-liggghts", *_fill(argv, scenes)], capsys,
+                           Path(scenes["d"]), prefix="jaxregolith dem export-liggghts: error:")
     assert needle.format(**scenes) in line
 
 
