@@ -137,8 +137,8 @@ def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = N_ARC,
                      name="the paper's shovel as a mesh")
 
 
-def write_shovel_mesh(path, shovel: _sh.Shovel, n_arc: int = N_ARC) -> None:
-    """Write the scoop at ``theta = 0`` to ``path`` (format by suffix, metres)."""
+def write_shovel_mesh(path, shovel: _sh.Shovel, n_arc: int = N_ARC, theta: float = 0.0) -> None:
+    """Write the scoop at rotation ``theta`` [rad] to ``path`` (format by suffix, metres)."""
     from jaxregolith.io.mesh import write_mesh
 
-    write_mesh(path, *shovel_triangles(shovel, n_arc))
+    write_mesh(path, *shovel_triangles(shovel, n_arc, theta=theta))
