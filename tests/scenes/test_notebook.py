@@ -1,4 +1,5 @@
-"""notebooks/02_dem_vs_model.ipynb and 03_virtual_lab.ipynb run top to bottom in quick mode."""
+"""notebooks/02_dem_vs_model.ipynb, 03_virtual_lab.ipynb and 05_own_tool.ipynb run top to bottom in
+quick mode."""
 
 import os
 from pathlib import Path
@@ -36,3 +37,11 @@ def test_virtual_lab_notebook_runs_in_quick_mode(monkeypatch):
     assert "quick mode" in out and "medium" in out
     assert "Table 3 (c, phi)" in out and "Table 4 medium" in out
     assert "angle of repose" in out
+
+
+def test_own_tool_notebook_runs_in_quick_mode(monkeypatch):
+    """notebooks/05_own_tool.ipynb loads an STL written in millimetres, digs the shipped tiny
+    bed with it and with the analytic shovel, and prints both torques."""
+    out = _run_quick("05_own_tool.ipynb", monkeypatch)
+    assert "quick mode" in out and "triangles" in out
+    assert "analytic" in out and "mesh" in out
