@@ -64,6 +64,14 @@ diameters, [10, 100]), ``inertial_number = 0.001`` ((0, 0.01]), ``travel_fractio
 ``cylinder_diameter_d = 12.0`` (largest diameters, [6, 100]), ``fill_ratio = 1.5`` ([0.5, 4]),
 ``lift_speed_m_s = 0.01``, gravity, ``seed = 0``.
 
+``kind = "tool"`` (a user's mesh moved through a bed; :class:`~.tool_scene.ToolSpec`):
+``[bed]`` ``bulk_density_kg_m3`` (required), ``seed = 0``, ``sized_for_entry_angle_deg = 10``;
+``[tool]`` ``file`` (required; relative to the scene file), ``scale = 1`` (metres per file unit),
+``offset_m = [0, 0, 0]`` (x, y in the bed, z above its surface); ``[motion]``
+``pivot_m = [0, 0, 0]`` (file frame), ``axis = [0, -1, 0]``, ``angular_speed_deg_s = 0``,
+``velocity_m_s = [0, 0, 0]``, ``wait_s = 0``, ``duration_s`` (required); ``[output]``
+``samples = 10``; gravity; ``scale = "tiny"``.
+
 docs/scene-files.md has the same schema with examples; ``scenes/`` at the repository root
 ships Table 6's and the lab tests' scenes.
 """
@@ -76,7 +84,6 @@ import difflib
 import math
 import os
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
 import tomli_w
@@ -84,131 +91,14 @@ import tomli_w
 from jaxregolith.errors import InputError
 from jaxregolith.io.materials import Materials, read_materials
 from jaxregolith.params import GRAVITY_PRESETS, gravity_preset
-from jaxregolith.scenes.bed import BED_METHODS
-from jaxregolith.scenes.penetration import PenetrationSpec
-from jaxregolith.scenes.repose import ReposeSpec
-from jaxregolith.scenes.scales import SCALES, scale_materials
-from jaxregolith.scenes.scene_run import (EARTH, KINDS, STATES, ExcavationCase, SceneSpec,
-                                          state_bulk_density)
-from jaxregolith.scenes.shear import ShearSpec
+from jaxregolith.scenes.scales import scale_materials
+from jaxregolith.scenes.scene_run import EARTH, ExcavationCase, SceneSpec, state_bulk_density
+from jaxregolith.scenes.scene_schema import (_COMMON, _FIELDS, _PARAMS, _SPECS, _TOOL_OF_TYPE,
+                                             KEYS, SCHEMA, TOOLS, Key)
+from jaxregolith.scenes.tool_scene import ToolSpec
 
 __all__ = ["read_scene", "write_scene", "scene_from_dict", "scene_to_dict", "SCHEMA", "KEYS",
            "TOOLS"]
-
-SCHEMA = 1
-#: Tools a scene can name (``tool.type``).
-TOOLS = ("paper_shovel", "paper_shovel_mesh")
-#: ``tool.type`` -> :attr:`ExcavationCase.tool`
-_TOOL_OF_TYPE = {"paper_shovel": "analytic", "paper_shovel_mesh": "mesh"}
-
-
-@dataclass(frozen=True)
-class Key:
-    """One key of the schema: its type (``number``, ``int``, ``bool``, ``str``, ``numbers``,
-    ``margin``: a number or "off", ``materials``: a path or a table, ``table``: ``sub`` holds
-    its keys), what a value must be (said in errors), and whether it is required."""
-
-    type: str
-    what: str
-    required: bool = False
-    choices: tuple = ()
-    sub: dict | None = None
-
-
-def _choice(*choices, what=None):
-    return Key("str", what or "one of " + ", ".join(f'"{c}"' for c in choices), choices=choices)
-
-
-_COMMON = {
-    "schema": Key("int", f"the schema this jaxregolith reads, {SCHEMA}"),
-    "kind": Key("str", "one of " + ", ".join(f'"{k}"' for k in KINDS), True, KINDS),
-    "scale": _choice(*SCALES),
-    "materials": Key("materials", "a materials file's path (relative to the scene file) or a "
-                                  "[materials] table"),
-}
-_GRAVITY = {
-    "gravity": _choice(*GRAVITY_PRESETS, what='"earth" or "moon" (a number goes in gravity_m_s2)'),
-    "gravity_m_s2": Key("number", "a number in m/s^2"),
-}
-_DENSITY = {"bulk_density_kg_m3": Key("number", "a number in kg/m^3"),
-            "state": _choice(*STATES, what='"loose", "medium" or "dense" (Table 2)')}
-_SEED = {"seed": Key("int", "an integer (the pour's random seed)")}
-_REPS = {"replicates": Key("int", "an integer >= 1 (pours from seed, seed + 1, ...)")}
-
-
-def _num(what):
-    return Key("number", f"a number {what}")
-
-
-def _table(**sub):
-    return Key("table", "a table of keys", sub=sub)
-
-
-#: Every kind's keys (dotted names for tables' keys: ``bed.bulk_density_kg_m3``).
-KEYS = {
-    "excavation": {
-        **_COMMON, **_GRAVITY, "dt_fraction": _num("(of the Rayleigh time)"),
-        "bed": _table(bulk_density_kg_m3=Key("number", "a number in kg/m^3", True),
-                      method=_choice(*BED_METHODS), **_SEED,
-                      sized_for_entry_angle_deg=_num("in deg"), length_m=_num("in m"),
-                      width_m=_num("in m"), height_m=_num("in m"),
-                      mean_diameter_m=_num("in m")),
-        "tool": _table(type=_choice(*TOOLS), width_m=_num("in m"), length_m=_num("in m"),
-                       radius_m=_num("in m"), push_height_m=_num("in m")),
-        "motion": _table(entry_angle_deg=Key("number", "a number in deg", True),
-                         angular_speed_deg_s=_num("in deg/s")),
-        "culling": _table(margin_d=Key("margin", 'a number of mean diameters >= 0, or "off"')),
-        "output": _table(checkpoint_every_samples=Key("int", "an integer >= 1 (samples)"),
-                         snapshots=Key("bool", "true or false")),
-    },
-    "shear": {**_COMMON, **_DENSITY, "normal_stresses_Pa": Key("numbers", "a list of numbers in Pa"),
-              "box_width_d": _num("of largest particle diameters"),
-              "inertial_number": _num(""), "travel_fraction": _num("(of the box width)"),
-              **_REPS, **_SEED},
-    "penetration": {**_COMMON, **_DENSITY, **_GRAVITY, "max_depth_m": _num("in m"),
-                    "cone_diameter_m": _num("in m"), "cone_angle_deg": _num("in deg"),
-                    "shaft_diameter_m": _num("in m"), "speed_m_s": _num("in m/s"),
-                    "cell_width_cones": _num("of cone base diameters"), **_REPS, **_SEED},
-    "repose": {**_COMMON, **_GRAVITY, "cylinder_diameter_d": _num("of largest particle diameters"),
-               "fill_ratio": _num("(fill height over the tube's diameter)"),
-               "lift_speed_m_s": _num("in m/s"), **_SEED},
-}
-
-#: The file's keys -> the spec's fields (a key left out takes the field's default: one place).
-_FIELDS = {
-    "excavation": {"scale": "scale", "bed.bulk_density_kg_m3": "bulk_density_kg_m3",
-                   "bed.method": "method", "bed.seed": "seed",
-                   "bed.sized_for_entry_angle_deg": "bed_entry_angle_deg",
-                   "motion.entry_angle_deg": "entry_angle_deg",
-                   "motion.angular_speed_deg_s": "angular_speed_deg_s",
-                   "dt_fraction": "dt_fraction", "culling.margin_d": "cull_margin_d",
-                   "output.checkpoint_every_samples": "checkpoint_every_samples",
-                   "output.snapshots": "snapshots", "gravity_m_s2": "gravity_m_s2"},
-    "shear": {"scale": "scale", "bulk_density_kg_m3": "bulk_density",
-              "normal_stresses_Pa": "normal_stresses", "box_width_d": "width_d",
-              "inertial_number": "inertial_number", "travel_fraction": "travel_fraction",
-              "seed": "seed"},
-    "penetration": {"scale": "scale", "bulk_density_kg_m3": "bulk_density",
-                    "max_depth_m": "max_depth", "cone_diameter_m": "base_diameter",
-                    "cone_angle_deg": "cone_angle_deg", "shaft_diameter_m": "shaft_diameter",
-                    "speed_m_s": "speed", "cell_width_cones": "width_cones",
-                    "gravity_m_s2": "gravity", "seed": "seed"},
-    "repose": {"scale": "scale", "cylinder_diameter_d": "cylinder_d", "fill_ratio": "fill_ratio",
-               "lift_speed_m_s": "lift_speed", "gravity_m_s2": "gravity", "seed": "seed"},
-}
-_SPECS = {"excavation": ExcavationCase, "shear": ShearSpec, "penetration": PenetrationSpec, "repose": ReposeSpec}
-#: Range errors' parameter names (``check_range``'s) -> the file's keys.
-_PARAMS = {
-    "excavation": {"entry_angle": "motion.entry_angle_deg", "bulk_density": "bed.bulk_density_kg_m3",
-                   "bed_entry_angle": "bed.sized_for_entry_angle_deg", "gravity": "gravity_m_s2",
-                   "angular_speed": "motion.angular_speed_deg_s", "dt_fraction": "dt_fraction",
-                   "cull_margin_d": "culling.margin_d",
-                   "checkpoint_every_samples": "output.checkpoint_every_samples"},
-    **{k: {**{f: key for key, f in m.items()}, "normal_stress": "normal_stresses_Pa",
-           "box_width_d": "box_width_d", "replicates": "replicates"}
-       for k, m in _FIELDS.items() if k != "excavation"},
-}
-
 
 class _Reader:
     """Checks a parsed file against :data:`KEYS`; every error names ``source`` and the key."""
@@ -271,6 +161,8 @@ class _Reader:
         if t == "numbers" and isinstance(v, list) and v and all(_is_number(x) for x in v):
             return tuple(float(x) for x in v)
         if t == "materials" and isinstance(v, (str, dict)):
+            return v
+        if t == "path" and isinstance(v, str) and v:
             return v
         raise self.error(name, v, key.what)
 
@@ -364,6 +256,19 @@ def _lab(r: _Reader, v: dict, base: Path) -> SceneSpec:
         return SceneSpec(spec.validate(), replicates=v.get("replicates", 1))
 
 
+def _tool(r: _Reader, v: dict, base: Path) -> SceneSpec:
+    """A user's tool: the mesh's path is the scene file's (a scene and its mesh move together)."""
+    v = {**v, "gravity_m_s2": _gravity(r, v)}
+    m = v["tool.file"]
+    v["tool.file"] = str(Path(m) if Path(m).is_absolute() else base / m)
+    if "output.samples" in v and v["output.samples"] < 1:
+        raise r.error("output.samples", v["output.samples"], KEYS["tool"]["output"].sub["samples"].what)
+    kw = {f: v[k] for k, f in _FIELDS["tool"].items() if k in v}
+    spec = ToolSpec(**kw, materials=_materials(r, v, base, v.get("scale", "tiny")))
+    with r.keys_of():  # the mesh's own errors name its file
+        return SceneSpec(spec.validate())
+
+
 def scene_from_dict(d: dict, source: str = "scene", base=".") -> SceneSpec:
     """The :class:`~.scene_run.SceneSpec` of a parsed scene file (``source`` names it in
     errors; ``base``: the folder a materials path is relative to). Every input is checked."""
@@ -376,7 +281,7 @@ def scene_from_dict(d: dict, source: str = "scene", base=".") -> SceneSpec:
     v = r.walk(d, KEYS[kind])
     if v.get("schema", SCHEMA) != SCHEMA:
         raise r.error("schema", v["schema"], _COMMON["schema"].what)
-    return (_excavation if kind == "excavation" else _lab)(r, v, Path(base))
+    return {"excavation": _excavation, "tool": _tool}.get(kind, _lab)(r, v, Path(base))
 
 
 def read_scene(path) -> SceneSpec:
@@ -422,6 +327,17 @@ def scene_to_dict(scene: SceneSpec) -> dict:
                 "output": {"checkpoint_every_samples": c.checkpoint_every_samples,
                            "snapshots": c.snapshots},
                 "materials": c.materials.to_dict()}
+    if kind == "tool":
+        return {**head, **_gravity_dict(c.gravity_m_s2),
+                "bed": {"bulk_density_kg_m3": c.bulk_density_kg_m3, "seed": c.seed,
+                        "sized_for_entry_angle_deg": c.bed_entry_angle_deg},
+                "tool": {"file": str(c.mesh_file), "scale": c.mesh_scale,
+                         "offset_m": list(c.offset_m)},
+                "motion": {"pivot_m": list(c.pivot_m), "axis": list(c.axis),
+                           "angular_speed_deg_s": c.angular_speed_deg_s,
+                           "velocity_m_s": list(c.velocity_m_s), "wait_s": c.wait_s,
+                           "duration_s": c.duration_s},
+                "output": {"samples": c.samples}, "materials": c.mats.to_dict()}
     fields = _FIELDS[kind]
     named = set(fields.values()) | {"materials"}  # the lab specs' fields a file can say
     for f in dataclasses.fields(c):
