@@ -27,6 +27,8 @@ from jaxregolith.scenes.shear import ShearSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "scenes").glob("*.toml"))
+#: The shipped scenes a command writes (a tool scene has no command: it is a file only).
+COMMANDS = [p for p in SHIPPED if not p.name.startswith("tool_")]
 
 #: Every summary key the four console lines read (a recorder's stand-in summary).
 SUMMARY = {"peak_torque_Nm": 1.0, "sampled_mass_kg": 0.05, "particles": 1,
@@ -144,7 +146,7 @@ def test_run_scene_runs_the_lab_tests_as_their_commands_did(monkeypatch, tmp_pat
     assert calls[1][2]["wall_s"] >= 0 and calls[3][2]["wall_s"] >= 0
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", COMMANDS, ids=lambda p: p.name)
 def test_a_shipped_scene_is_the_command_its_header_names(path, tmp_path, capsys):
     text = path.read_text()
     assert "Jin et al., Aerospace 2025, 12(4), 315" in text and "Table" in text
@@ -155,6 +157,15 @@ def test_a_shipped_scene_is_the_command_its_header_names(path, tmp_path, capsys)
     written = tmp_path / "w.toml"
     assert main([*argv[:-2], "--write-scene", str(written)]) == 0
     assert read_scene(path) == read_scene(written)
+
+
+def test_the_shipped_tool_scene_reads_its_mesh():
+    (path,) = [p for p in SHIPPED if p.name.startswith("tool_")]
+    text = path.read_text()
+    assert "Jin et al., Aerospace 2025, 12(4), 315" in text and "Table 1" in text
+    assert f"# Run: jaxregolith dem run scenes/{path.name} --out DIR" in text
+    spec = read_scene(path)  # validates: the mesh file loads, in millimetres
+    assert spec.kind == "tool" and spec.case.mesh_scale == 0.001
 
 
 def test_the_shipped_scenes_cover_table6_and_the_lab():

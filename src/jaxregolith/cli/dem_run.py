@@ -28,7 +28,9 @@ def register(dem_subparsers) -> None:
         description=(
             "Run a scene file: one TOML file with every input of a 'dem excavate', 'dem shear', "
             "'dem penetrate' or 'dem repose' run (kind = excavation|shear|penetration|repose; "
-            "docs/scene-files.md has the keys), and write the files that command writes. "
+            "docs/scene-files.md has the keys), and write the files that command writes; or "
+            "kind = tool: your own tool from a mesh file (STL, OBJ) moved through a settled "
+            "bed, its torque and force written to tool.csv. "
             "Those commands' --write-scene FILE writes one from their options; scenes/ in the "
             "repository ships Table 6's and the lab tests' scenes. Run again to resume."
         ),
@@ -119,5 +121,11 @@ def _repose(s, out) -> str:
             f"radius; {s['particles']} particles, {s['steps']} steps, {s['wall_s']:.0f} s -> {out}")
 
 
+def _tool(s, out) -> str:
+    return (f"peak drive torque {s['peak_drive_torque_Nm']:.4g} N m, peak force "
+            f"{s['peak_force_N']:.4g} N; {s['particles']} particles, {s['triangles']} triangles, "
+            f"{s['steps']} steps, {s['wall_s']:.0f} s -> {out}")
+
+
 _REPORTS = {"excavation": _excavation, "shear": _shear, "penetration": _penetration,
-            "repose": _repose}
+            "repose": _repose, "tool": _tool}

@@ -9,7 +9,8 @@ what the options would have run (and, for the excavation, resumes the same check
 options, field for field).
 
 The lab tests' specs are the library's own (:class:`~.shear.ShearSpec`,
-:class:`~.penetration.PenetrationSpec`, :class:`~.repose.ReposeSpec`); the excavation's is
+:class:`~.penetration.PenetrationSpec`, :class:`~.repose.ReposeSpec`), as is a user's tool's
+(:class:`~.tool_scene.ToolSpec`, kind ``tool``); the excavation's is
 :class:`ExcavationCase`, the inputs of :func:`~.workflow.run_one`, because
 :class:`~.excavation.ExcavationScene` is derived from them (bed size, time step, skin) and a
 file should hold what a user chooses, not what follows from it.
@@ -34,6 +35,7 @@ from jaxregolith.scenes.repose_files import write_repose_outputs
 from jaxregolith.scenes.shear import ShearSpec, run_shear
 from jaxregolith.scenes.shear_files import write_shear_outputs
 from jaxregolith.scenes.shovel import paper_dimensions
+from jaxregolith.scenes.tool_scene import ToolSpec, run_tool_scene
 from jaxregolith.scenes.workflow import run_one
 
 __all__ = ["ExcavationCase", "SceneSpec", "KINDS", "run_scene", "state_bulk_density",
@@ -148,7 +150,7 @@ class ExcavationCase:
 
 
 _CASES = {ExcavationCase: "excavation", ShearSpec: "shear", PenetrationSpec: "penetration",
-          ReposeSpec: "repose"}
+          ReposeSpec: "repose", ToolSpec: "tool"}
 #: The scene kinds, in the order the docs list them.
 KINDS = tuple(_CASES.values())
 
@@ -158,7 +160,7 @@ class SceneSpec:
     """One run of a DEM command: the case (its kind follows from its type) and, for the lab
     tests that repeat pours, the number of replicates."""
 
-    case: ExcavationCase | ShearSpec | PenetrationSpec | ReposeSpec
+    case: ExcavationCase | ShearSpec | PenetrationSpec | ReposeSpec | ToolSpec
     replicates: int = 1
 
     def __post_init__(self):
@@ -197,6 +199,8 @@ def run_scene(scene: SceneSpec, out, *, progress: bool = True, command=None) -> 
         result = run_shear(c, out, replicates=scene.replicates, progress=progress)
         return write_shear_outputs(out, result, command=command,
                                    wall_s=time.perf_counter() - t0)
+    if scene.kind == "tool":
+        return run_tool_scene(c, out, progress=progress, command=command)
     if scene.kind == "penetration":
         runs = run_penetration(c, out, replicates=scene.replicates, progress=progress)
         return write_penetration_outputs(out, c, runs, command=command,
