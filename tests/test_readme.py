@@ -78,7 +78,8 @@ class _Recorder:
         if kwargs.get("jobs") is not None or len(args) == 4:  # run_study(out, angles, ...)
             return []
         return {"peak_torque_Nm": 1.0, "sampled_mass_kg": 0.05, "particles": 1,
-                "simulated_particles": 1, "steps": 1, "wall_s": 0.0}
+                "simulated_particles": 1, "steps": 1, "wall_s": 0.0,
+                "peak_drive_torque_Nm": 1.0, "peak_force_N": 1.0, "triangles": 1}
 
 
 @pytest.mark.parametrize("command", _commands())
@@ -102,6 +103,12 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(scene_run, "run_shear", recorder)
     monkeypatch.setattr(scene_run, "run_repose", recorder)
     monkeypatch.setattr(scene_run, "run_penetration", recorder)
+    monkeypatch.setattr(scene_run, "run_tool_scene", recorder)
+    import jaxregolith.cli.dem_export as export_cli
+
+    monkeypatch.setattr(export_cli, "export_excavation", lambda *a, **k: recorder(*a, **k) and {
+        "warnings": [], "atoms": 1, "bed_particles": 1, "tiles_xy": [1, 1], "relax_steps": 0,
+        "approach_steps": 0, "steps_per_sample": 1, "samples": 1})
     monkeypatch.setattr(scene_run, "write_penetration_outputs", lambda *a, **k: {
         "depths_m": [0.0], "resistance_kPa": [0.0], "particles": 0, "steps": 0, "wall_s": 0.0})
     monkeypatch.setattr(scene_run, "write_shear_outputs", lambda *a, **k: {
