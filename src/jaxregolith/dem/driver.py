@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 from jaxregolith import _xla
 from jaxregolith.dem import neighbors
 from jaxregolith.dem.config import DEMConfig, check_timestep
-from jaxregolith.dem.forces import StepOutput
+from jaxregolith.dem.forces import ACTIVE_OVERFLOW, StepOutput
 from jaxregolith.dem.integrate import _wall_args, rollout
 from jaxregolith.dem.materials import DEMParams
 from jaxregolith.dem.state import OK, DEMState
@@ -176,6 +176,12 @@ class SlotOverflowError(RuntimeError):
 def _check_slot_overflow(state: DEMState, walls) -> None:
     """Never silent: a mesh wall's slots that overflowed stop the run with what to do."""
     for w, (wall, need) in enumerate(zip(walls, state.wall_slot_needed)):
+        if hasattr(wall, "assign_slots") and int(need) >= ACTIVE_OVERFLOW:
+            raise SlotOverflowError(
+                f"wall {w} ({type(wall).__name__}): a particle touched "
+                f"{int(need) - ACTIVE_OVERFLOW} triangles at once, more than its n_active = "
+                f"{wall.n_active}; some contacts were missed. Build the wall with n_active >= "
+                f"{int(need) - ACTIVE_OVERFLOW}")
         if hasattr(wall, "assign_slots") and int(need) > wall.n_slots:
             raise SlotOverflowError(
                 f"wall {w} ({type(wall).__name__}): a particle was within reach of {int(need)} "

@@ -27,6 +27,7 @@ import numpy as np
 from jax.sharding import PartitionSpec as Pspec
 
 from jaxregolith.dem import neighbors
+from jaxregolith.dem.boundaries import WallContact
 from jaxregolith.dem.config import DEMConfig
 from jaxregolith.dem.contact import ContactGeometry, contact_law, cross, safe_norm
 from jaxregolith.dem.materials import DEMParams, pair_material
@@ -252,6 +253,32 @@ def pair_forces(particles: Particles, pairs, params: DEMParams, config: DEMConfi
     return summed[:, :3], summed[:, 3:], new_tan, new_rol, n_contacts, max_overlap
 
 
+#: ``needed`` at or above this marks a particle with more contacts than a wall's ``n_active``
+#: (the count is ``needed - ACTIVE_OVERFLOW``; the driver reports it).
+ACTIVE_OVERFLOW = 1 << 20
+
+
+def _compact(wc, hist_t, hist_r, k: int):
+    """The ``k`` first valid slots of each particle ([N, S] -> [N, k]), their histories, a
+    function putting [3, N, k] results back into [3, N, S] (zeros elsewhere) and the most
+    valid slots any particle had."""
+    s = wc.valid.shape[1]
+    slot = jnp.arange(s, dtype=jnp.int32)
+    rank = jnp.where(wc.valid, 0, s).astype(jnp.int32) + slot[None, :]
+    order = jnp.argsort(rank, axis=1)[:, :k].astype(jnp.int32)                      # [N, k]
+    take = lambda x: jnp.take_along_axis(  # noqa: E731
+        x, order.reshape(order.shape + (1,) * (x.ndim - 2)), axis=1)
+    taken = WallContact(*[take(x) for x in wc])
+    h_take = lambda h: jnp.take_along_axis(h, order[None], axis=2)  # noqa: E731
+    onehot = order[:, :, None] == slot[None, None, :]                                 # [N, k, S]
+
+    def back(h):
+        return jnp.sum(jnp.where(onehot[None], h[..., None], 0.0), axis=2)
+
+    active = jnp.max(jnp.sum(wc.valid, axis=1), initial=0).astype(jnp.int32)
+    return taken, h_take(hist_t), h_take(hist_r), back, active
+
+
 def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, params: DEMParams,
                 config: DEMConfig, t, derived, dt_hist, force, torque, slots=None):
     """The contacts of wall number ``w`` of the scene (any :class:`Wall`), added to the
@@ -304,12 +331,20 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
         same = (new_slots == prev)[None]
         hist_t, hist_r = jnp.where(same, hist_t, 0.0), jnp.where(same, hist_r, 0.0)
         hist_t, hist_r = wall.carry_springs(wc, hist_t, hist_r, rad_w)
+        n_active = getattr(wall, "n_active", None)
+        if n_active is not None and n_active < wall.n_slots:
+            # the contact law only for the slots in contact, at most n_active a particle
+            # (valid slots first, in slot order); the others hold no springs
+            wc, hist_t, hist_r, back, active = _compact(wc, hist_t, hist_r, n_active)
+            needed = jnp.where(active > n_active, ACTIVE_OVERFLOW + active, needed)
         if sel is not None:  # unlisted particles hold no triangle
             new_slots = jnp.full_like(slots, wall.n_triangles).at[cand].set(new_slots,
                                                                            mode="drop")
     else:
         new_slots = needed = None
         wc = wall.contacts(pos_w, rad_w, t)
+    if not slotted or getattr(wall, "n_active", None) is None or wall.n_active >= wall.n_slots:
+        back = None
     wm = params.walls[wall.material]
     wmat = pair_material(params.particle, wm.elastic, wm.interaction)
     normal = jnp.moveaxis(wc.normal, -1, 0)  # [3, N, S]
@@ -330,15 +365,18 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
     if features.rolling != "none":
         tw = tw + wres.torque_r
     f_sum, t_sum = jnp.sum(fw, axis=2).T, jnp.sum(tw, axis=2).T
+    new_t, new_r = wres.tangential, wres.rolling
+    if back is not None:  # the compacted contacts' springs back into their slots
+        new_t, new_r = back(new_t), back(new_r)
     if sel is None:
         force, torque = force + f_sum, torque + t_sum
-        new_t, new_r = wres.tangential, wres.rolling
     else:  # padding rows carry zero force (mob_w False) and are dropped from the histories
         force = force.at[sel].add(f_sum)
         torque = torque.at[sel].add(t_sum)
         # unlisted particles cannot touch the wall: their histories are reset
-        new_t = jnp.zeros((3, n, shape[1]), dtype).at[:, cand].set(wres.tangential, mode="drop")
-        new_r = jnp.zeros((3, n, shape[1]), dtype).at[:, cand].set(wres.rolling, mode="drop")
+        s_w = new_t.shape[2]
+        new_t = jnp.zeros((3, n, s_w), dtype).at[:, cand].set(new_t, mode="drop")
+        new_r = jnp.zeros((3, n, s_w), dtype).at[:, cand].set(new_r, mode="drop")
     center = jnp.asarray(wall.torque_center, dtype)
     body_f = -jnp.sum(fw, axis=(1, 2))
     body_t = -jnp.sum(cross(point - center[:, None, None], fw), axis=(1, 2))

@@ -74,7 +74,9 @@ class MeshWall:
       reach: [m] how far beyond touching a triangle stays in a slot (covers JKR's range and a
         step's motion; the grid's padding is ``r_max + reach``).
       torque_center: [3] point the reported torque is taken about [m].
-      grid_dims: static (3 ints). n_slots: static, slots per particle. material: static key
+      grid_dims: static (3 ints). n_slots: static, slots per particle. n_active: static, the
+        most slots of a particle in contact at once (the contact law runs on these only; more
+        stops the run, as a slot overflow does). material: static key
         into ``params.walls``. candidates, ref_pos, slack: optional particle list (the
         engine's ``Wall.candidates``).
     """
@@ -92,6 +94,7 @@ class MeshWall:
     torque_center: jax.Array
     grid_dims: tuple = field(default=(1, 1, 1), metadata=dict(static=True))
     n_slots: int = field(default=8, metadata=dict(static=True))
+    n_active: int = field(default=4, metadata=dict(static=True))
     material: str = field(default="tool", metadata=dict(static=True))
     candidates: jax.Array | None = None
     ref_pos: jax.Array | None = None
@@ -164,19 +167,20 @@ class MeshWall:
         rank_free = jnp.cumsum(free, axis=1) - 1
         match = (free[:, :, None] & is_new[:, None, :]
                  & (rank_free[:, :, None] == rank_new[:, None, :]))         # [N, S, C]
-        fill = jnp.sum(jnp.where(match, cand[:, None, :], 0), axis=2, dtype=jnp.int32)
         filled = jnp.any(match, axis=2)
-        slots = jnp.where(filled, fill, kept).astype(jnp.int32)
-        needed = jnp.max(jnp.sum(near, axis=1), initial=0)
-        # each slot's geometry: its candidate's (kept or filled: one candidate per slot), or
-        # the empty slot's far point (what _distance gives for triangle F: its vertex, region 4)
+        # each slot's candidate (kept or filled: at most one per slot), gathered by index
         sel = held | match                                                  # [N, S, C]
         occupied = keep | filled
+        src = jnp.argmax(sel, axis=2).astype(jnp.int32)                     # [N, S]
+        fill = jnp.take_along_axis(cand, src, axis=1)
+        slots = jnp.where(filled, fill, kept).astype(jnp.int32)
+        needed = jnp.max(jnp.sum(near, axis=1), initial=0)
 
         def pick(xc, xf):
+            """The slots' values of a candidate array (the empty slot's: ``xf``, what
+            _distance gives for triangle F, its far vertex in region 4)."""
             extra = (1,) * (xc.ndim - 2)
-            got = jnp.sum(jnp.where(sel.reshape(sel.shape + extra), xc[:, None], 0), axis=2,
-                          dtype=xc.dtype)
+            got = jnp.take_along_axis(xc, src.reshape(src.shape + extra), axis=1)
             return jnp.where(occupied.reshape(occupied.shape + extra), got, xf)
 
         cp_far = jnp.broadcast_to(self.tri[f, 0], q.shape[:1] + (self.n_slots, 3))
@@ -269,7 +273,8 @@ def carry_springs(wc: WallContact, hist_t, hist_r, radius, tol_r: float = 0.5):
 
 
 def mesh_wall(vertices, faces, *, motion: RigidMotion | None = None, radius_max: float,
-              reach: float | None = None, n_slots: int = 8, material: str = "tool",
+              reach: float | None = None, n_slots: int = 8, n_active: int = 4,
+              material: str = "tool",
               torque_center=None, period=(0.0, 0.0, 0.0), image_center=None,
               cell: float | None = None, dtype=None, name: str = "mesh") -> MeshWall:
     """Build a :class:`MeshWall` from ``vertices`` [V, 3] (metres, the pose at t = 0) and
@@ -292,6 +297,8 @@ def mesh_wall(vertices, faces, *, motion: RigidMotion | None = None, radius_max:
         raise InputError(f"{name}: reach = {reach!r} must be a positive length [m]")
     if int(n_slots) < 1:
         raise InputError(f"{name}: n_slots = {n_slots} must be >= 1")
+    if int(n_active) < 1:
+        raise InputError(f"{name}: n_active = {n_active} must be >= 1")
     grid = build_grid(v, fc, radius_max + reach, cell=cell)
     far = v.min(axis=0) - 1e3 * (1.0 + np.ptp(v, axis=0).max())
     tri = np.concatenate([v[fc], np.broadcast_to(far, (1, 3, 3))], axis=0)
@@ -307,4 +314,5 @@ def mesh_wall(vertices, faces, *, motion: RigidMotion | None = None, radius_max:
                              else image_center), grid_origin=a(grid.origin),
                     grid_cell=a(grid.cell), grid_cells=jnp.asarray(grid.cells), motion=motion,
                     period=a(period), reach=a(reach), torque_center=center,
-                    grid_dims=grid.dims, n_slots=int(n_slots), material=material)
+                    grid_dims=grid.dims, n_slots=int(n_slots),
+                    n_active=min(int(n_active), int(n_slots)), material=material)

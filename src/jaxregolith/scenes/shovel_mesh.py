@@ -121,8 +121,8 @@ class ShovelMotion:
 
 
 def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = N_ARC,
-                     n_slots: int = 12, reach: float | None = None, cell: float | None = None,
-                     dtype=None) -> MeshWall:
+                     n_slots: int = 12, n_active: int = 4, reach: float | None = None,
+                     cell: float | None = None, dtype=None) -> MeshWall:
     """The scoop of ``body`` as a :class:`MeshWall` moving as ``body`` does (torque about the
     pivot, periodic images about the pivot as the analytic scoop's: the scoop is longer than a
     small bed's period, its reach in the soil is not). ``reach``, ``cell``: the wall's
@@ -131,7 +131,7 @@ def shovel_mesh_wall(body: ShovelBody, radius_max: float, *, n_arc: int = N_ARC,
     v, f = shovel_triangles(body.shovel, n_arc)
     dt = dtype or jnp.asarray(body.shovel.radius).dtype
     return mesh_wall(v, f, motion=ShovelMotion(body), radius_max=radius_max, n_slots=n_slots,
-                     reach=reach, cell=cell,
+                     n_active=n_active, reach=reach, cell=cell,
                      material=body.material, torque_center=body.shovel.pivot,
                      period=body.period, image_center=body.shovel.pivot, dtype=dt,
                      name="the paper's shovel as a mesh")
