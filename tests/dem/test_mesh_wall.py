@@ -2,6 +2,8 @@
 the plane wall, continuity over convex edges and vertices, gradients, slots that keep their
 triangle, overflow reported, bad meshes named."""
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -236,3 +238,31 @@ def test_meshes_load_from_stl_and_obj_in_metres_or_with_a_scale(tmp_path):
         np.testing.assert_allclose(tri, np.sort(np.round(v[f], 12).reshape(len(f), -1), axis=0))
     with pytest.raises(InputError, match="does not exist"):
         load_mesh(tmp_path / "missing.stl")
+
+
+def test_more_contacts_than_n_active_stops_the_run_and_the_compacted_law_is_exact():
+    """A sphere in a concave fold touches both faces: with n_active = 1 the run stops (never a
+    silently missed contact); with n_active = 2 the forces equal those of the law over every
+    slot (n_active = n_slots)."""
+    h = 0.05
+    # a V-shaped fold along y: two faces at +-45 degrees meeting at x = 0, z = 0
+    v = np.array([[-h, -h, h], [-h, h, h], [0.0, -h, 0.0], [0.0, h, 0.0], [h, -h, h], [h, h, h]])
+    f = np.array([[0, 2, 3], [0, 3, 1], [2, 4, 5], [2, 5, 3]])
+    params = dem.table5_params(2900.0)
+    z = 0.99 * R * math.sqrt(2.0)  # just inside both faces
+    parts = dem.make_particles(jnp.array([[0.0, 0.0, z]]), radius=R)
+    box = dem.Box(lo=(-0.1, -0.1, -0.05), hi=(0.1, 0.1, 0.1), periodic=(False,) * 3)
+    cfg = dem.make_config(2e-7, box, parts.radius, params)
+    out = {}
+    for k in (1, 2, 8):
+        wall = mesh_wall(v, f, radius_max=R, n_slots=8, n_active=k, material="floor")
+        st = dem.init_state(parts, params, cfg, (wall,))
+        if k == 1:
+            with pytest.raises(driver.SlotOverflowError, match="n_active >= 2"):
+                driver._check_slot_overflow(st, (wall,))
+            continue
+        out[k] = dem.simulate(st, params, cfg, (wall,), n_steps=200, chunk=200)
+    np.testing.assert_array_equal(np.asarray(out[2].state.particles.pos),
+                                  np.asarray(out[8].state.particles.pos))
+    np.testing.assert_array_equal(out[2].outputs.wall_force, out[8].outputs.wall_force)
+    assert out[2].outputs.wall_force[0, 0, 2] < 0  # pushed up by both faces: the fold is pushed down
