@@ -100,6 +100,8 @@ def dig_with_mesh(bed: Bed, params, vertices, faces, motion: RigidMotion, *, dur
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise InputError(f"duration_s = {duration_s!r} must be a positive time [s]",
                          parameter="duration_s")
+    if not (math.isfinite(settle_s) and settle_s >= 0):
+        raise InputError(f"settle_s = {settle_s!r} must be a time >= 0 [s]", parameter="settle_s")
     radius = jnp.asarray(bed.radius, dtype)
     r_max = float(np.max(bed.radius))
     dt = suggest_timestep(params, radius, dt_fraction)
@@ -112,19 +114,17 @@ def dig_with_mesh(bed: Bed, params, vertices, faces, motion: RigidMotion, *, dur
                      cell=0.5 * (r_max + reach), n_slots=n_slots, torque_center=torque_center,
                      period=(bed.length, bed.width, 0.0), image_center=image_center,
                      dtype=dtype, name="the tool's mesh")
-    walls = (floor(0.0, dtype=dtype), tool)
     parts = make_particles(jnp.asarray(bed.pos, dtype), radius)
-    state = init_state(parts, params, cfg, walls)
-    wc = tool.contacts(parts.pos, parts.radius, jnp.asarray(0.0, dtype),
-                       tool.assign_slots(tool.empty_slots(bed.n), parts.pos, parts.radius,
-                                         jnp.asarray(0.0, dtype))[0])
+    t0_ = jnp.asarray(0.0, dtype)
+    slots0, _ = tool.assign_slots(tool.empty_slots(bed.n), parts.pos, parts.radius, t0_)
+    wc = tool.contacts(parts.pos, parts.radius, t0_, slots0)
     depth = float(jnp.max(jnp.where(wc.valid, wc.overlap / parts.radius[:, None], 0.0)))
     if depth > START_OVERLAP_R:
         raise InputError(f"the tool starts {depth:.2f} particle radii deep in the bed (at most "
                          f"{START_OVERLAP_R} allowed): place it above the surface, or start its "
                          "rotation farther back (RigidMotion theta0 or the mesh's own pose)")
-    if not (math.isfinite(settle_s) and settle_s >= 0):
-        raise InputError(f"settle_s = {settle_s!r} must be a time >= 0 [s]", parameter="settle_s")
+    walls = (floor(0.0, dtype=dtype), tool)
+    state = init_state(parts, params, cfg, walls)
     n_settle = int(round(settle_s / dt))
     wall_s = 0.0
     if n_settle:
