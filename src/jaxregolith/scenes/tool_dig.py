@@ -134,8 +134,7 @@ def dig_with_mesh(bed: Bed, params, vertices, faces, motion: RigidMotion, *, dur
     n_steps = max(int(round(duration_s / dt)), samples)
     seg = n_steps // samples
     torque, force, t_mid = [], [], []
-    bar = tqdm(total=samples, desc="tool dig", unit="sample") if progress else None
-    try:
+    with tqdm(total=samples, desc="tool dig", unit="sample", disable=not progress) as bar:
         for k in range(samples):
             t0 = time.perf_counter()
             res = simulate(state, params, cfg, walls, seg, chunk=seg)
@@ -144,11 +143,7 @@ def dig_with_mesh(bed: Bed, params, vertices, faces, motion: RigidMotion, *, dur
             torque.append(np.mean(res.outputs.wall_torque[:, 1, :], axis=0))
             force.append(np.mean(res.outputs.wall_force[:, 1, :], axis=0))
             t_mid.append((n_settle + (k + 0.5) * seg) * dt)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+            bar.update(1)
     t_mid = np.asarray(t_mid)
     angle = np.degrees(np.asarray(jax.vmap(motion.angle)(jnp.asarray(t_mid, dtype))))
     return ToolDigResult(time_s=t_mid, angle_deg=angle, torque_Nm=np.asarray(torque),

@@ -31,6 +31,7 @@ from jaxregolith.errors import InputError
 from jaxregolith.io import vtk
 from jaxregolith.io.materials import Materials
 from jaxregolith.io.mesh import load_mesh
+from jaxregolith.params import gravity_preset
 from jaxregolith.scenes import excavation as ex
 from jaxregolith.scenes.bed_cache import prepare_bed
 from jaxregolith.scenes.scales import get_scale, scale_materials
@@ -39,7 +40,7 @@ from jaxregolith.scenes.workflow import check_out_dir, git_commit
 
 __all__ = ["ToolSpec", "run_tool_scene"]
 
-EARTH = 9.8
+EARTH = gravity_preset("earth")
 
 
 def _vec(name, v, unit_vector=False):
