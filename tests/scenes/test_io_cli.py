@@ -8,6 +8,7 @@ from jaxregolith.cli import main
 from jaxregolith.io import vtk
 from jaxregolith.scenes import excavation as ex
 from jaxregolith.scenes import shovel as sh
+from jaxregolith.scenes.shovel_mesh import shovel_triangles
 
 
 def test_vtk_particles_and_mesh_round_trip(tmp_path):
@@ -19,7 +20,7 @@ def test_vtk_particles_and_mesh_round_trip(tmp_path):
     np.testing.assert_allclose(m.point_data["radius"], r)
     np.testing.assert_allclose(m.point_data["velocity"], 2 * x)
     tool = sh.paper_shovel(0.4)
-    v, t = sh.mesh(tool, 0.0)
+    v, t = shovel_triangles(tool)
     m2 = meshio.read(vtk.write_mesh(tmp_path / "s.vtu", v, t))
     assert m2.cells_dict["triangle"].shape == t.shape
     pvd = vtk.write_series(tmp_path / "series.pvd", [(0.0, f, 0), (0.0, tmp_path / "s.vtu", 1)])

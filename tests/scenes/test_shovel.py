@@ -9,6 +9,7 @@ import pytest
 
 from jaxregolith.excavation import kinematics
 from jaxregolith.scenes import shovel as sh
+from jaxregolith.scenes.shovel_mesh import shovel_triangles
 
 L, W, LEN = 0.205, 0.04, 0.145
 
@@ -135,7 +136,7 @@ def test_inside_scoop(tool):
 
 
 def test_mesh_vertices_on_plates(tool):
-    v, t = sh.mesh(tool, 0.1, n_arc=6)
+    v, t = shovel_triangles(tool, n_arc=6, theta=0.1)
     assert t.shape[1] == 3 and t.max() < len(v)
     q = np.asarray(sh.to_local(tool, 0.1, jnp.asarray(v)))
     cp = np.asarray(sh.closest_points(tool, jnp.asarray(q)))

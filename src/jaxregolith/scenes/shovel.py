@@ -70,7 +70,6 @@ __all__ = [
     "swept_distance",
     "inside_scoop",
     "point_velocity",
-    "mesh",
     "N_PLATES",
     "PLATE_NAMES",
 ]
@@ -315,34 +314,3 @@ def point_velocity(shovel: Shovel, theta, x):
     w = shovel.angular_speed
     # (0, -w, 0) x (dx, dy, dz) = (-w dz, 0, w dx)
     return jnp.stack([-w * d[..., 2], jnp.zeros_like(d[..., 1]), w * d[..., 0]], axis=-1)
-
-
-def mesh(shovel: Shovel, theta, n_arc: int = 12):
-    """Triangle mesh of the scoop at rotation ``theta`` (for visualisation, e.g. VTK).
-
-    Returns ``(vertices [V, 3], triangles [T, 3] int)`` as NumPy arrays in world coordinates.
-    The cutting plate is split into ``n_arc`` facets along its arc.
-    """
-    L = float(shovel.radius)
-    h = float(shovel.push_height)
-    hw = 0.5 * float(shovel.width)
-    Phi = float(shovel.arc_angle)
-    phis = np.linspace(-Phi, 0.0, n_arc + 1)
-    verts, tris = [], []
-
-    def quad(a, b, c, d):
-        base = len(verts)
-        verts.extend([a, b, c, d])
-        tris.extend([[base, base + 1, base + 2], [base, base + 2, base + 3]])
-
-    def pt(rad, ph, y):
-        return [rad * math.sin(ph), y, -rad * math.cos(ph)]
-
-    for p0, p1 in zip(phis[:-1], phis[1:]):
-        quad(pt(L, p0, -hw), pt(L, p1, -hw), pt(L, p1, hw), pt(L, p0, hw))  # cutting plate
-        for y in (-hw, hw):  # side plates
-            quad(pt(L - h, p0, y), pt(L, p0, y), pt(L, p1, y), pt(L - h, p1, y))
-    quad(pt(L - h, -Phi, -hw), pt(L, -Phi, -hw), pt(L, -Phi, hw), pt(L - h, -Phi, hw))  # pushing
-    q = jnp.asarray(np.array(verts), dtype=jnp.asarray(shovel.radius).dtype)
-    world = np.asarray(from_local(shovel, jnp.asarray(theta, q.dtype), q))
-    return world, np.asarray(tris, dtype=np.int64)

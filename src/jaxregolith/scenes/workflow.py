@@ -39,6 +39,7 @@ from jaxregolith.io.torque_csv import write_torque_csv
 from jaxregolith.scenes import excavation as ex
 from jaxregolith.scenes import shovel as sh
 from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.shovel_mesh import shovel_triangles
 from jaxregolith.scenes.dig import SweepResult, run_sweep
 from jaxregolith.scenes.plots import plot_sweep
 
@@ -121,7 +122,7 @@ def _write_snapshot(snap_dir: Path, scene, bed, tag, pos, theta) -> None:
     tool = sh.paper_shovel(scene.entry_angle, surface_z=bed.surface_z,
                            pivot_xy=(0.5 * bed.length, 0.5 * bed.width))
     vtk.write_particles(snap_dir / f"particles_{tag}.vtu", pos, bed.radius)
-    v, t = sh.mesh(tool, theta)
+    v, t = shovel_triangles(tool, theta=float(theta))
     vtk.write_mesh(snap_dir / f"shovel_{tag}.vtu", v, t)
 
 
