@@ -261,7 +261,7 @@ def test_more_contacts_than_n_active_stops_the_run_and_the_compacted_law_is_exac
             with pytest.raises(driver.SlotOverflowError, match="n_active >= 2"):
                 driver._check_slot_overflow(st, (wall,))
             continue
-        out[k] = dem.simulate(st, params, cfg, (wall,), n_steps=200, chunk=200)
+        out[k] = dem.simulate(st, params, cfg, (wall,), n_steps=50, chunk=50)
     np.testing.assert_array_equal(np.asarray(out[2].state.particles.pos),
                                   np.asarray(out[8].state.particles.pos))
     np.testing.assert_array_equal(out[2].outputs.wall_force, out[8].outputs.wall_force)

@@ -9,6 +9,7 @@ import pytest
 
 from jaxregolith.scenes.shovel_body import ShovelBody
 from jaxregolith.scenes import shovel as sh
+from jaxregolith.scenes.shovel_mesh import shovel_triangles
 
 L, R = 0.205, 0.003
 
@@ -61,7 +62,7 @@ def test_tool_above_surface_before_start(body):
     """Before t_start the scoop is above the bed surface: no bed particle can touch it."""
     tool = body.shovel
     for t in (0.0, 0.25, 0.49):
-        v, _ = sh.mesh(tool, body.theta(jnp.asarray(t)), n_arc=24)
+        v, _ = shovel_triangles(tool, n_arc=24, theta=float(body.theta(jnp.asarray(t))))
         assert v[:, 2].min() > 0.04
 
 
