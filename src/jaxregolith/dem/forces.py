@@ -325,6 +325,7 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
             room = jnp.where(mobile & ~tested, jnp.asarray(wall.slack, dtype) - moved, jnp.inf)
             untested = jnp.min(room)
     slotted = slots is not None and hasattr(wall, "assign_slots")
+    back = None  # set when the contacts are compacted: puts their springs back into the slots
     if slotted:
         prev = slots if sel is None else slots[sel]
         new_slots, needed, wc = wall.slot_contacts(prev, pos_w, rad_w, t)
@@ -343,8 +344,6 @@ def wall_forces(particles: Particles, pairs, wall, w: int, hist_t, hist_r, param
     else:
         new_slots = needed = None
         wc = wall.contacts(pos_w, rad_w, t)
-    if not slotted or getattr(wall, "n_active", None) is None or wall.n_active >= wall.n_slots:
-        back = None
     wm = params.walls[wall.material]
     wmat = pair_material(params.particle, wm.elastic, wm.interaction)
     normal = jnp.moveaxis(wc.normal, -1, 0)  # [3, N, S]
