@@ -1,5 +1,7 @@
 """Cell list and half pair list: exactness against brute force, overflow, history remap."""
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -79,6 +81,25 @@ def test_auto_blocks_follow_the_capacity():
     pl = neighbors.allocate(pos, jnp.ones(pos.shape[0], bool), BOX, CUT, blocks="auto",
                             capacity=20_000)
     assert pl.blocks == 3 and pl.capacity == 20_001
+
+
+def test_ladder_rungs_and_the_dense_floor_of_a_measured_capacity():
+    """Lists grow to rungs round(floor sqrt(2)^k) holding 1.25 x the need; a list measured at a
+    sparse lattice (no pairs yet) gets room for a dense packing of its mobile particles."""
+    rungs = [round(16 * 2 ** (k / 2)) for k in range(30)]
+    for need in (0, 1, 12, 13, 100, 181, 5000):
+        cap = neighbors.ladder_capacity(need, 1.25, 16)
+        assert cap in rungs and cap >= 1.25 * need
+        smaller = [r for r in rungs if r < cap]
+        assert not smaller or smaller[-1] < 1.25 * max(need, 16)
+    assert neighbors.ladder_capacity(100) == 128 and neighbors.ladder_capacity(103) == 181
+    g = np.arange(4) * 0.01
+    pos = jnp.asarray(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + 0.005)
+    box = Box((0, 0, 0), (0.04, 0.04, 0.04), (True, True, True))
+    mobile = np.arange(64) < 40
+    pl = neighbors.allocate(pos, jnp.asarray(mobile), box, 0.002)    # spacing 5 x the cutoff
+    assert int(pl.needed) == 0
+    assert pl.capacity == math.ceil(neighbors.DENSE_PAIRS_PER_PARTICLE * 40 * 1.25)
 
 
 def test_frozen_pairs_excluded():

@@ -23,6 +23,7 @@ import numpy as np
 
 from jaxregolith.dem.boundaries import minimum_image
 from jaxregolith.dem.driver import simulate
+from jaxregolith.dem.neighbors import ladder_capacity
 from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.shovel_body import ShovelBody
 
@@ -69,11 +70,9 @@ def parking_angle(shovel, bed, radius, kept, dtype, step_deg: float = 0.25):
 
 
 def list_capacity(size: int) -> int:
-    """The padded length of a candidate list of ``size`` particles: the smallest rung of the
-    ladder round(8 * sqrt(2)^k) holding 1.25 x ``size`` (at least 8)."""
-    need = 1.25 * max(int(size), 8)
-    k = max(math.ceil(2.0 * math.log2(need / 8.0) - 1e-9), 0)
-    return int(round(8.0 * 2.0 ** (k / 2.0)))
+    """The padded length of a candidate list of ``size`` particles: the engine's ladder
+    (:func:`jaxregolith.dem.neighbors.ladder_capacity`, sqrt(2) rungs holding 1.25 x ``size``)."""
+    return ladder_capacity(size)
 
 
 class WallLists:
