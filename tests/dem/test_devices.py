@@ -73,7 +73,9 @@ SCRIPT = textwrap.dedent(r"""
             "floor_scale": float(np.max(np.abs(a.outputs.wall_force))),
             "contacts_equal": bool(np.array_equal(a.outputs.n_contacts, b.outputs.n_contacts)),
             "contacts_max": int(np.max(a.outputs.n_contacts)),
-            "builds": [int(a.state.pairs.n_builds), int(b.state.pairs.n_builds)],
+            # the rebuilds of the motion: a reallocation's own build is not one of them
+            "builds": [int(a.state.pairs.n_builds) - a.reallocations,
+                       int(b.state.pairs.n_builds) - b.reallocations],
         }
 
     c1, c2 = cfg_for(1), cfg_for(2)
@@ -87,19 +89,16 @@ SCRIPT = textwrap.dedent(r"""
                           ((1000, 2), (20000, 1), (20000, 2), (34000, 2), (34000, 3))]
     neighbors.SHARD_MIN_SLOTS = 0
     out["same"] = diff(r1, r2)
-    # the block-prefix switch inside each device's share
+    # a too-small list overflows, is grown on both devices' shares, and gives the same run, with
+    # the block-prefix switch inside each device's share on (one run for both: each compile of
+    # the rollout costs this test a quarter of a minute)
+    default_prefix = I.PREFIX_MIN_SLOTS
     I.PREFIX_MIN_SLOTS = 0
-    _, r2p = run(c2)
-    I.PREFIX_MIN_SLOTS = 10**9
-    out["prefix"] = diff(r1, r2p)
-    # a too-small list overflows, is grown on both devices' shares, and gives the same run
     st_small, r2s = run(c2, pair_capacity=40)
+    I.PREFIX_MIN_SLOTS = default_prefix
     out["grown"] = diff(r1, r2s)
     out["grown_reallocations"] = r2s.reallocations
     out["grown_capacity"] = [st_small.pairs.capacity, r2s.state.pairs.capacity]
-    # a list of one block is not shared
-    _, r2one = run(cfg_for(2, blocks=1))
-    out["one_block"] = diff(r1, r2one)
 
     # reverse mode through a rollout: d(loss)/d(restitution, friction, surface energy)
     # from the state after 300 steps: the spheres are on the floor and touch each other
@@ -153,15 +152,15 @@ def test_two_devices_share_the_list_and_give_the_one_device_run(result):
     assert result["small_list_shards"] == 1
     assert result["auto_blocks"] == [1, 3, 4, 4, 6]
     _assert_same(result["same"])
-    _assert_same(result["prefix"])
 
 
 def test_overflow_on_two_devices_is_grown_and_gives_the_same_run(result):
+    """With the block-prefix switch on in each device's share (a list of one block is not
+    shared at all: ``one_block_shards`` above, the one-device path)."""
     assert result["grown_reallocations"] >= 1
     small, grown = result["grown_capacity"]
     assert small == 40 and grown > 40 and grown % 2 == 0
     _assert_same(result["grown"])
-    _assert_same(result["one_block"])
 
 
 def test_gradients_through_two_devices_equal_one_device(result):
