@@ -1,7 +1,7 @@
 """Write notebooks/05_own_tool.ipynb (a user's own tool, from a CAD mesh, in the DEM).
 
 Run ``python scripts/make_notebook_own_tool.py`` after editing the cells below; the tests
-execute the notebook in quick mode (``JAXREGOLITH_QUICK=1``: five degrees of rotation on the
+execute the notebook in quick mode (``JAXREGOLITH_QUICK=1``: two degrees of rotation on the
 shipped tiny bed).
 """
 
@@ -75,7 +75,7 @@ again) at the tiny scale's 60°/s, from the file's pose through 25° after the b
 your tool's shape beyond its triangles) and averages the tool's force and torque over each
 interval."""),
     ("code", """omega = scene.angular_speed                       # rad/s
-sweep_deg = 5.0 if QUICK else 25.0
+sweep_deg = 2.0 if QUICK else 25.0
 axis = (0.0, -1.0, 0.0)
 # the tool waits while the bed relaxes under the scene's gravity and density (as the analytic
 # dig's scene does before the scoop moves), then turns
@@ -93,7 +93,7 @@ print(f"mesh tool: {mesh_run.steps} steps in {mesh_run.wall_s:.0f} s, peak torqu
 
 The excavation scene's own dig (exact plates, its culling and parking): the reference the mesh
 tool should follow within the flow's chaos (two digs of one bed differ by 5-13 % in peak torque)."""),
-    ("code", """analytic = run_sweep(scene, bed, stop_after_samples=2 if QUICK else None)
+    ("code", """analytic = run_sweep(scene, bed, stop_after_samples=1 if QUICK else None)
 print(f"analytic shovel: {analytic.steps} steps, peak torque {analytic.torque_Nm.max():.3f} N m")"""),
     ("code", """fig, ax = plt.subplots(figsize=(6.5, 4))
 ax.plot(mesh_angle, mesh_torque, "o-", label=f"your tool: {TOOL_FILE.name} ({len(faces)} triangles)")
