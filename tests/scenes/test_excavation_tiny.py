@@ -264,12 +264,17 @@ def test_killed_and_interrupted_runs_resume_to_the_uninterrupted_rows(tmp_path, 
             time.sleep(0.01)
 
     watcher = threading.Thread(target=interrupt_at_k2, daemon=True)
+    # interrupt_main raises KeyboardInterrupt only under Python's own SIGINT handler, as in a
+    # terminal; the test runner's worker process may have another (in the whole suite on the
+    # 2-core EPYC the run was then not interrupted and finished), so the test sets it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     watcher.start()
     try:
         rc = main(ARGS + ["--out", str(out)])
     finally:
         stop.set()
         watcher.join()
+        signal.signal(signal.SIGINT, previous)
     assert rc == 130 and "interrupted" in capsys.readouterr().err
     assert k2 <= _done(out) < n  # saved on the way out, not finished
 
