@@ -27,7 +27,7 @@ from jaxregolith.dem.neighbors import ladder_capacity
 from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.shovel_body import ShovelBody
 
-__all__ = ["select_particles", "parking_angle", "WallLists", "list_capacity"]
+__all__ = ["select_particles", "parking_angle", "WallLists"]
 
 
 def _period(bed) -> np.ndarray:
@@ -69,12 +69,6 @@ def parking_angle(shovel, bed, radius, kept, dtype, step_deg: float = 0.25):
     raise RuntimeError("no parking angle clear of the bed was found within 100 deg")
 
 
-def list_capacity(size: int) -> int:
-    """The padded length of a candidate list of ``size`` particles: the engine's ladder
-    (:func:`jaxregolith.dem.neighbors.ladder_capacity`, sqrt(2) rungs holding 1.25 x ``size``)."""
-    return ladder_capacity(size)
-
-
 class WallLists:
     """The scoop's and the floor's candidate lists for each stretch of a sweep (skip the
     particle--tool tests that cannot touch; :attr:`ExcavationScene.wall_list_margin_d`).
@@ -85,9 +79,9 @@ class WallLists:
     those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
     (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
-    the margin doubled. Each stretch's list is padded to :func:`list_capacity` of its size, a
-    rung of a sqrt(2) ladder: one compile per rung a run uses (a few), and a stretch redone with
-    a wide margin does not leave every later stretch testing that wide list (with one capacity
+    the margin doubled. Each stretch's list is padded to a rung of the engine's sqrt(2) ladder
+    (:func:`~jaxregolith.dem.neighbors.ladder_capacity` of its size): one compile per rung a run
+    uses (a few), and a stretch redone with a wide margin does not leave every later stretch testing that wide list (with one capacity
     for the whole run, grown and never shrunk, a CPU-scale dig tested 3,040 particles against
     the scoop every step where its lists held 688 on average).
     """
@@ -129,7 +123,7 @@ class WallLists:
         gaps = self._gaps(pos, th0, th1)
         ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
         for k, i in enumerate(ids):
-            self.capacity[k] = min(list_capacity(i.size), max(self.n, 1))
+            self.capacity[k] = min(ladder_capacity(i.size), max(self.n, 1))
         self.sizes.append(ids[1].size)
         ref = jnp.asarray(pos, self.dtype)
         return tuple(replace(w, candidates=self._padded(i, c), ref_pos=ref,
