@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxregolith.dem import neighbors
+from jaxregolith.dem.capacity import DENSE_PAIRS_PER_PARTICLE, ladder_capacity
 from jaxregolith.dem.boundaries import Box
 
 BOX = Box((0.0, 0.0, 0.0), (0.02, 0.02, 0.015), (True, True, False))
@@ -88,18 +89,18 @@ def test_ladder_rungs_and_the_dense_floor_of_a_measured_capacity():
     sparse lattice (no pairs yet) gets room for a dense packing of its mobile particles."""
     rungs = [round(16 * 2 ** (k / 2)) for k in range(30)]
     for need in (0, 1, 12, 13, 100, 181, 5000):
-        cap = neighbors.ladder_capacity(need, 1.25, 16)
+        cap = ladder_capacity(need, 1.25, 16)
         assert cap in rungs and cap >= 1.25 * need
         smaller = [r for r in rungs if r < cap]
         assert not smaller or smaller[-1] < 1.25 * max(need, 16)
-    assert neighbors.ladder_capacity(100) == 128 and neighbors.ladder_capacity(103) == 181
+    assert ladder_capacity(100) == 128 and ladder_capacity(103) == 181
     g = np.arange(4) * 0.01
     pos = jnp.asarray(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + 0.005)
     box = Box((0, 0, 0), (0.04, 0.04, 0.04), (True, True, True))
     mobile = np.arange(64) < 40
     pl = neighbors.allocate(pos, jnp.asarray(mobile), box, 0.002)    # spacing 5 x the cutoff
     assert int(pl.needed) == 0
-    assert pl.capacity == math.ceil(neighbors.DENSE_PAIRS_PER_PARTICLE * 40 * 1.25)
+    assert pl.capacity == math.ceil(DENSE_PAIRS_PER_PARTICLE * 40 * 1.25)
 
 
 def test_frozen_pairs_excluded():

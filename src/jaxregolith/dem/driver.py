@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from jaxregolith import _xla
 from jaxregolith.dem import neighbors
+from jaxregolith.dem.capacity import ladder_capacity
 from jaxregolith.dem.config import DEMConfig, check_timestep
 from jaxregolith.dem.forces import ACTIVE_OVERFLOW, StepOutput
 from jaxregolith.dem.integrate import _wall_args, rollout
@@ -79,7 +80,7 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
 
     * Overflow: if a chunk's pair list or cell list overflowed, its capacities are grown to the
       measured need x ``growth`` (the pair and wall lists to the rung of
-      :func:`~jaxregolith.dem.neighbors.ladder_capacity` holding it), the list is reallocated
+      :func:`~jaxregolith.dem.capacity.ladder_capacity` holding it), the list is reallocated
       at the chunk's start state (history carried over) and the chunk is redone. The result equals a run with enough capacity.
     * Divergence: a non-finite step raises :class:`DEMDivergenceError` naming the step.
     * ``progress``: a tqdm bar over steps. ``checkpoint_path``: the state is saved there
@@ -120,10 +121,10 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
                 # to the rung of the ladder that holds need x growth: a list that keeps growing
                 # (a settling pour) recompiles the step for a few rungs, not for every need
                 cap = max(state.pairs.capacity,
-                          neighbors.ladder_capacity(int(new.pairs.needed), growth, 16))
+                          ladder_capacity(int(new.pairs.needed), growth, 16))
                 ccap = max(state.pairs.cell_capacity,
                            int(math.ceil(int(new.pairs.cell_needed) * growth)))
-                wcap = tuple(max(c, neighbors.ladder_capacity(w, growth, 32)) if c else 0
+                wcap = tuple(max(c, ladder_capacity(w, growth, 32)) if c else 0
                              for c, w in zip(state.pairs.wall_capacity, wneed))
                 wargs = _wall_args(config, walls, state.particles,
                                    t=float(state.step) * config.dt, wall_capacity=wcap)

@@ -44,6 +44,7 @@ import numpy as np
 
 from jaxregolith import _xla
 from jaxregolith.dem.boundaries import Box
+from jaxregolith.dem.capacity import DENSE_PAIRS_PER_PARTICLE
 from jaxregolith.dem.state import PairList
 from jaxregolith.dem.wall_lists import build_wall_list, listed_walls, wall_lists
 from jaxregolith.errors import InputError
@@ -412,25 +413,6 @@ _wall_count_jit = _xla.jit(
 SHARD_MIN_SLOTS = 8192
 
 
-#: Half pairs per particle within the list cutoff of a settled random packing (about six
-#: contacts, three half pairs, and the neighbours within the skin): the floor of a measured
-#: list capacity, per mobile particle.
-DENSE_PAIRS_PER_PARTICLE = 4
-
-
-def ladder_capacity(size: int, growth: float = 1.25, floor: int = 8) -> int:
-    """A list length with room for ``size`` entries: the smallest rung of the ladder
-    round(``floor`` * sqrt(2)^k) holding ``growth`` x ``size`` (at least ``floor``).
-
-    Lists grown to rungs take few distinct lengths, so a run compiles its step once per rung it
-    uses (a settling pour grown to need x 1.25 each time compiled five step programs for 54
-    spheres), and runs of similar size share their compiled programs.
-    """
-    need = growth * max(int(size), floor)
-    k = max(math.ceil(2.0 * math.log2(need / floor) - 1e-9), 0)
-    return int(round(floor * 2.0 ** (k / 2.0)))
-
-
 def auto_blocks(capacity: int, devices: int = 1) -> int:
     """Pair-list blocks for a CPU: one per ~6,400 slots, from 1 to 4; with ``devices`` > 1
     and at least :data:`SHARD_MIN_SLOTS` slots, rounded up to a multiple of ``devices`` (each
@@ -454,7 +436,8 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25);
-    the pair capacity measured is at least :data:`DENSE_PAIRS_PER_PARTICLE` per mobile particle.
+    the pair capacity measured is at least
+    :data:`~jaxregolith.dem.capacity.DENSE_PAIRS_PER_PARTICLE` per mobile particle.
     A given capacity is used as is, rounded up to a multiple of ``blocks`` (a too-small one
     overflows at the first build and the driver grows it). ``blocks``: how many blocks the
     force loop splits the pairs into (default: ``old``'s, else 1; ``"auto"``:
