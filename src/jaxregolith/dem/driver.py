@@ -81,7 +81,8 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
     * Overflow: if a chunk's pair list or cell list overflowed, its capacities are grown to the
       measured need x ``growth`` (the pair and wall lists to the rung of
       :func:`~jaxregolith.dem.capacity.ladder_capacity` holding it), the list is reallocated
-      at the chunk's start state (history carried over) and the chunk is redone. The result equals a run with enough capacity.
+      at the chunk's start state (history carried over) and the chunk is redone. The result
+      equals a run with enough capacity.
     * Divergence: a non-finite step raises :class:`DEMDivergenceError` naming the step.
     * ``progress``: a tqdm bar over steps. ``checkpoint_path``: the state is saved there
       (:func:`save_state`) after every chunk. ``on_chunk(state, outputs)``: called per chunk.

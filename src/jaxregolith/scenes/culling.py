@@ -22,8 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxregolith.dem.boundaries import minimum_image
-from jaxregolith.dem.driver import simulate
 from jaxregolith.dem.capacity import ladder_capacity
+from jaxregolith.dem.driver import simulate
 from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.shovel_body import ShovelBody
 
@@ -81,9 +81,10 @@ class WallLists:
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
     the margin doubled. Each stretch's list is padded to a rung of the engine's sqrt(2) ladder
     (:func:`~jaxregolith.dem.capacity.ladder_capacity` of its size): one compile per rung a run
-    uses (a few), and a stretch redone with a wide margin does not leave every later stretch testing that wide list (with one capacity
-    for the whole run, grown and never shrunk, a CPU-scale dig tested 3,040 particles against
-    the scoop every step where its lists held 688 on average).
+    uses (a few), and a stretch redone with a wide margin does not leave every later stretch
+    testing that wide list (with one capacity for the whole run, grown and never shrunk, a
+    CPU-scale dig tested 3,040 particles against the scoop every step where its lists held 688 on
+    average).
     """
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
