@@ -271,6 +271,11 @@ def test_one_subprocess_run_exits_2_with_one_line(tmp_path):
 _EXC = ["--entry-angle", "25", "--bulk-density", "1524", "--scale", "tiny"]
 
 DEM_EXCAVATE = [
+    ([*_EXC, "--replicates", "0", "--out", "{d}/o"], "--replicates 0: must be >= 1"),
+    ([*_EXC, "--replicates", "2", "--jobs", "0", "--out", "{d}/o"], "--jobs 0: must be >= 1"),
+    ([*_EXC, "--jobs", "2", "--scheduler", "tcp://h:8786", "--out", "{d}/o"],
+     "--jobs and --scheduler contradict"),
+    ([*_EXC, "--scheduler", "nowhere", "--out", "{d}/o"], "give the scheduler's address"),
     (["--entry-angle", "70", "--bulk-density", "1524", "--out", "{d}/o"],
      "--entry-angle 70 is outside the valid range [1, 45] deg"),
     (["--entry-angle", "0.5", "--bulk-density", "1524", "--out", "{d}/o"], "--entry-angle 0.5"),
@@ -383,6 +388,7 @@ DEM_STUDY = [
     (["--bulk-densities", "1524,90", "--out", "{d}/s"], "--bulk-densities 90 is outside"),
     (["--gravity", "earth", "--gravity", "pluto", "--out", "{d}/s"], "gravity 'pluto'"),
     (["--jobs", "0", "--out", "{d}/s"], "--jobs 0: must be >= 1"),
+    (["--replicates", "0", "--out", "{d}/s"], "--replicates 0: must be >= 1"),
     (["--scale", "huge", "--out", "{d}/s"], "invalid choice: 'huge'"),
     (["--cull-margin=-2", "--out", "{d}/s"], "--cull-margin -2"),
     (["--out", "{good}"], "exists and is not a directory"),

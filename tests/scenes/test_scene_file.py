@@ -44,7 +44,7 @@ OPTIONS = {
     "excavation": ["dem", "excavate", "--entry-angle", "20", "--bulk-density", "1314",
                    "--scale", "tiny", "--gravity", "moon", "--no-cull", "--seed", "3",
                    "--checkpoint-every", "2", "--surface-energy", "0.3", "--method", "compaction",
-                   "--tool", "mesh"],
+                   "--tool", "mesh", "--replicates", "3"],
     "shear": ["dem", "shear", "--bulk-density", "1400", "--normal-stress", "200,400,800",
               "--replicates", "2", "--box-width", "12", "--inertial-number", "5e-4",
               "--travel", "0.1", "--static-friction", "0.5", "--scale", "tiny", "--seed", "7"],
@@ -61,8 +61,8 @@ def runs(monkeypatch):
     """The calls of the one runner the CLI uses (``run_scene``), which runs nothing."""
     calls = []
 
-    def runner(scene, out, progress=True, command=None):
-        calls.append((scene, str(out), progress, command))
+    def runner(scene, out, progress=True, command=None, workers=None, scheduler=None):
+        calls.append((scene, str(out), progress, command, workers, scheduler))
         return SUMMARY
 
     monkeypatch.setattr(dem_run, "run_scene", runner)
@@ -93,7 +93,7 @@ def test_the_options_arrive_in_the_spec(runs, tmp_path, capsys):
             c.checkpoint_every_samples, c.method) == (20.0, 1314.0, 1.633, None, 3, 2, "compaction")
     assert c.materials.particle_particle.surface_energy_J_m2 == 0.3
     assert c.angular_speed_deg_s == 60.0 and c.dt_fraction == 0.25  # the tiny scale's
-    assert c.tool == "mesh" and c.scene().tool == "mesh"
+    assert c.tool == "mesh" and c.scene().tool == "mesh" and exc.replicates == 3
     assert shear.replicates == 2 and shear.case.normal_stresses == (200.0, 400.0, 800.0)
     assert shear.case.materials.particle_particle.static_friction == 0.5
     assert (pen.case.bulk_density, pen.case.gravity, pen.replicates) == (1430.0, 3.71, 2)

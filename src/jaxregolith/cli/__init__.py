@@ -9,7 +9,9 @@ Exit status: 0 on success; 2 for input the user got wrong (an
 :class:`~jaxregolith.errors.InputError`, of which :class:`CLIError` is one), printed as one line
 ``jaxregolith <sub-command>: error: <message>``; 3 for a simulation the engine stopped with
 a reason (a diverging step, a mesh wall's contact slots overflowing), printed as one line
-``jaxregolith <sub-command>: stopped: <message>``; 130 when interrupted (Ctrl-C, SIGINT) and 143 on
+``jaxregolith <sub-command>: stopped: <message>``; 4 when some of a study's cases or an
+excavation's replicates failed twice (the others are kept; the line names each failed one and
+its error; running the command again retries them); 130 when interrupted (Ctrl-C, SIGINT) and 143 on
 SIGTERM -- both raised as exceptions in the main thread, so that a long run saves its
 checkpoint on the way out (``dem excavate`` resumes from it when run again). Any other
 exception is a bug and keeps its traceback (status 1).
@@ -30,6 +32,7 @@ from jaxregolith.cli import calibrate, dem, predict, sweep
 from jaxregolith.cli._common import CLIError, OneLineParser
 from jaxregolith.dem.driver import DEMDivergenceError, SlotOverflowError
 from jaxregolith.errors import InputError
+from jaxregolith.scenes.tasks import TasksFailed
 
 __all__ = ["CLIError", "Terminated", "build_parser", "main"]
 
@@ -96,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     except (DEMDivergenceError, SlotOverflowError) as exc:
         print(f"{name}: stopped: {exc}", file=sys.stderr)
         return 3
+    except TasksFailed as exc:
+        print(f"{name}: failed: {exc}", file=sys.stderr)
+        return 4
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130

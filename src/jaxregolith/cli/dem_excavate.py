@@ -14,7 +14,8 @@ from pathlib import Path
 
 from jaxregolith.cli._common import check_output_dir, option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
-from jaxregolith.cli.dem_run import add_out_options, destination, finish
+from jaxregolith.cli.dem_run import (add_out_options, add_task_options, destination, finish,
+                                     task_options)
 from jaxregolith.errors import InputError
 from jaxregolith.params import resolve_gravity
 from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
@@ -68,6 +69,11 @@ def register(dem_subparsers) -> None:
     p.add_argument("--checkpoint-every", type=int, default=5, metavar="SAMPLES",
                    help="save a checkpoint every this many 1-degree samples (default 5; also "
                         "every 30 s, on Ctrl-C and on SIGTERM)")
+    p.add_argument("--replicates", type=int, default=1, metavar="N",
+                   help="dig N beds poured from seeds --seed, --seed + 1, ... (each in "
+                        "OUT/replicate_<k>/); torque.csv and summary.json give their mean, "
+                        "standard deviation and 95 %% interval (default 1: one bed, as before)")
+    add_task_options(p, "the replicates")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_materials_options(p)
     p.set_defaults(func=_excavate)
@@ -95,10 +101,11 @@ def register(dem_subparsers) -> None:
                    help="culling margin in mean diameters (default: 5, as dem excavate)")
     s.add_argument("--out", required=True, metavar="DIR", help="output directory")
     s.add_argument("--seed", type=int, default=0, help="random seed of the bed")
-    s.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="run the cases in N worker processes, each pinned to its own CPU(s) "
-                        "(default 1; N = the number of cores runs about N cases in the time "
-                        "of one, as XLA's threads do little for scenes of this size)")
+    s.add_argument("--replicates", type=int, default=1, metavar="N",
+                   help="N beds per case, poured from seeds --seed, --seed + 1, ... (each "
+                        "case's replicate_<k>/); the table gives their mean, standard deviation "
+                        "and 95 %% interval (default 1)")
+    add_task_options(s, "the cases")
     s.add_argument("--no-progress", action="store_true")
     add_materials_options(s)
     s.set_defaults(func=_study)
@@ -143,13 +150,17 @@ def _excavate(args) -> int:
     margin = _margin_arg(args)
     if args.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every {args.checkpoint_every}: must be >= 1 sample")
+    task_options(args)
+    if args.replicates < 1:
+        raise InputError(f"--replicates {args.replicates}: must be >= 1 bed")
     materials = materials_from_args(args, args.scale)
     with option_names(_SCENE_OPTIONS):  # every input checked before anything is written
         case = ExcavationCase(args.entry_angle, args.bulk_density, resolve_gravity(args.gravity),
                               args.scale, method=args.method, seed=args.seed, cull_margin_d=margin,
                               materials=materials, tool=args.tool,
                               checkpoint_every_samples=args.checkpoint_every).resolved()
-    return finish(args, SceneSpec(case))
+        spec = SceneSpec(case, replicates=args.replicates)
+    return finish(args, spec)
 
 
 def _study(args) -> int:
@@ -157,8 +168,9 @@ def _study(args) -> int:
     gravities = args.gravity or ["earth", "moon"]
     angles = _floats(args.digging_angles, "--digging-angles")
     dens = _floats(args.bulk_densities, "--bulk-densities")
-    if args.jobs < 1:
-        raise InputError(f"--jobs {args.jobs}: must be >= 1 worker process")
+    tasks = task_options(args)
+    if args.replicates < 1:
+        raise InputError(f"--replicates {args.replicates}: must be >= 1 bed per case")
     margin = _margin_arg(args)
     materials = materials_from_args(args, args.scale)
     for a in angles:  # every case's inputs checked before anything is written
@@ -173,6 +185,7 @@ def _study(args) -> int:
                                bed_entry_angle_deg=max(angles) / 2.0, materials=materials)
     rows = run_study(out, angles, dens, gravities, scale=args.scale, method=args.method,
                      cull_margin_d=margin, seed=args.seed,
-                     progress=not args.no_progress, jobs=args.jobs, materials=materials)
+                     progress=not args.no_progress, replicates=args.replicates,
+                     materials=materials, **tasks)
     print(f"{len(rows)} cases -> {Path(args.out) / 'results.csv'}")
     return 0

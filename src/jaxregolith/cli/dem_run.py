@@ -18,7 +18,8 @@ from jaxregolith.cli._common import CLIError, check_distinct, check_output_dir, 
 from jaxregolith.scenes.scene_file import read_scene, write_scene
 from jaxregolith.scenes.scene_run import SceneSpec, run_scene
 
-__all__ = ["register", "add_out_options", "destination", "finish", "execute"]
+__all__ = ["register", "add_out_options", "add_task_options", "task_options", "destination",
+           "finish", "execute"]
 
 
 def register(dem_subparsers) -> None:
@@ -38,13 +39,42 @@ def register(dem_subparsers) -> None:
     p.add_argument("scene", metavar="SCENE.toml", help="the scene file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_task_options(p, "an excavation scene's replicates")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     scene = read_scene(args.scene)  # every input checked before anything is written
     check_output_dir(args.out)
-    return execute(scene, args.out, progress=not args.no_progress)
+    return execute(scene, args.out, progress=not args.no_progress, **task_options(args))
+
+
+def add_task_options(p, what: str) -> None:
+    """``--jobs N`` and ``--scheduler ADDRESS``: where independent runs (``what``) go."""
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help=f"run {what} as tasks in N local worker processes (Dask), each pinned "
+                        "to its own CPU(s) (default: one per core; 1 runs them here, one after "
+                        "another). XLA's threads do little for scenes of this size, so N = the "
+                        "number of cores runs about N in the time of one")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help=f"run {what} on an existing Dask cluster instead, e.g. "
+                        "tcp://10.0.0.5:8786 (its workers must see this folder; README: "
+                        "Dask on SLURM)")
+
+
+def task_options(args) -> dict:
+    """``run_scene``'s ``workers`` and ``scheduler`` from ``--jobs`` / ``--scheduler``."""
+    jobs = getattr(args, "jobs", None)
+    scheduler = getattr(args, "scheduler", None)
+    if jobs is not None and jobs < 1:
+        raise CLIError(f"--jobs {jobs}: must be >= 1 worker process")
+    if jobs is not None and scheduler is not None:
+        raise CLIError("--jobs and --scheduler contradict each other: --jobs starts local "
+                       "workers, --scheduler uses a cluster's; give one")
+    if scheduler is not None and "://" not in scheduler and ":" not in scheduler:
+        raise CLIError(f"--scheduler {scheduler!r}: give the scheduler's address, e.g. "
+                       "tcp://10.0.0.5:8786")
+    return {"workers": jobs, "scheduler": scheduler}
 
 
 def add_out_options(p) -> None:
@@ -79,17 +109,25 @@ def finish(args, scene: SceneSpec) -> int:
                            command=" ".join(["jaxregolith"] + sys.argv[1:]))
         print(f"wrote {path} ({scene.kind}); run it with: jaxregolith dem run {path} --out DIR")
         return 0
-    return execute(scene, args.out, progress=not args.no_progress)
+    return execute(scene, args.out, progress=not args.no_progress, **task_options(args))
 
 
-def execute(scene: SceneSpec, out, progress: bool = True) -> int:
-    """Run ``scene`` into ``out`` and print its one-line result."""
-    summary = run_scene(scene, out, progress=progress)
+def execute(scene: SceneSpec, out, progress: bool = True, workers=None, scheduler=None) -> int:
+    """Run ``scene`` into ``out`` and print its one-line result (``workers``, ``scheduler``:
+    where an excavation's replicates run)."""
+    summary = run_scene(scene, out, progress=progress, workers=workers, scheduler=scheduler)
     print(_REPORTS[scene.kind](summary, out))
     return 0
 
 
 def _excavation(s, out) -> str:
+    if "replicates" in s:
+        n = s["replicates"]
+        return (f"{n} replicates: peak torque {s['peak_torque_Nm_mean']:.4g} +- "
+                f"{s['peak_torque_Nm_ci95']:.2g} N m (95 % interval of the mean), work "
+                f"{s['work_J_mean']:.4g} +- {s['work_J_ci95']:.2g} J, sampled mass "
+                f"{1e3 * s['sampled_mass_kg_mean']:.4g} +- {1e3 * s['sampled_mass_kg_ci95']:.2g}"
+                f" g; {s['steps_mean']:.0f} steps and {s['wall_s_mean']:.1f} s each -> {out}")
     return (f"peak torque {s['peak_torque_Nm']:.4g} N m, sampled mass "
             f"{1e3 * s['sampled_mass_kg']:.4g} g, {s['particles']} particles "
             f"({s['simulated_particles']} simulated), {s['steps']} steps, "

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_sweep", "plot_study"]
+__all__ = ["plot_sweep", "plot_sweep_band", "plot_study"]
 
 
 def _plt():
@@ -34,6 +34,30 @@ def plot_sweep(path, rotation_deg, torque_Nm, resistance_N, title: str = "") -> 
     a2.set_ylabel("force on the shovel [N]")
     a2.axhline(0.0, color="0.6", lw=0.6)
     a2.legend(fontsize=8)
+    return _save(plt, fig, path, title)
+
+
+def plot_sweep_band(path, rotation_deg, torques_Nm, title: str = "") -> Path:
+    """Replicates' torque curves ``[N, samples]``: their mean with the 95 % interval of the mean
+    as a band (Student's t), each replicate faint behind."""
+    from scipy import stats
+
+    plt = _plt()
+    tq = np.asarray(torques_Nm, dtype=np.float64)
+    n = tq.shape[0]
+    mean = tq.mean(axis=0)
+    half = float(stats.t.ppf(0.975, n - 1)) * tq.std(axis=0, ddof=1) / np.sqrt(n)
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    for k in range(n):
+        ax.plot(rotation_deg, tq[k], color="0.6", lw=0.6, alpha=0.6,
+                label="replicates" if k == 0 else None)
+    ax.fill_between(rotation_deg, mean - half, mean + half, color="C0", alpha=0.3,
+                    label="95 % interval of the mean")
+    ax.plot(rotation_deg, mean, color="C0", lw=1.6, label=f"mean of {n}")
+    ax.set_xlabel("rotation angle theta [deg]")
+    ax.set_ylabel("torque about the pivot [N m]")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.legend(fontsize=8)
     return _save(plt, fig, path, title)
 
 

@@ -235,7 +235,8 @@ def _excavation(r: _Reader, v: dict, base: Path) -> SceneSpec:
             whose = "its" if key.startswith("tool.") else "this scene's"
             raise InputError(f"{r.source}: {key} = {v[key]:g} m cannot be chosen: {why}, and "
                              f"{whose} {key} is {actual!r} m; remove the key or give that value")
-    return SceneSpec(case)
+    with r.keys_of():
+        return SceneSpec(case, replicates=v.get("replicates", 1))
 
 
 def _lab(r: _Reader, v: dict, base: Path) -> SceneSpec:
@@ -319,7 +320,8 @@ def scene_to_dict(scene: SceneSpec) -> dict:
         bed = {"bulk_density_kg_m3": c.bulk_density_kg_m3, "method": c.method, "seed": c.seed}
         if c.bed_entry_angle_deg is not None:
             bed["sized_for_entry_angle_deg"] = float(c.bed_entry_angle_deg)
-        return {**head, **_gravity_dict(c.gravity_m_s2), "dt_fraction": c.dt_fraction,
+        reps = {"replicates": scene.replicates} if scene.replicates != 1 else {}
+        return {**head, **_gravity_dict(c.gravity_m_s2), "dt_fraction": c.dt_fraction, **reps,
                 "bed": {**bed, **rec["bed"]}, "tool": {"type": {t: k for k, t in _TOOL_OF_TYPE.items()}[c.tool], **rec["tool"]},
                 "motion": {"entry_angle_deg": c.entry_angle_deg,
                            "angular_speed_deg_s": c.angular_speed_deg_s},

@@ -19,6 +19,7 @@ file should hold what a user chooses, not what follows from it.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, replace
 
@@ -30,6 +31,7 @@ from jaxregolith.params import gravity_preset, read_table
 from jaxregolith.scenes import excavation as ex
 from jaxregolith.scenes.penetration import PenetrationSpec, run_penetration
 from jaxregolith.scenes.penetration_files import write_penetration_outputs
+from jaxregolith.scenes.replicates import run_replicates
 from jaxregolith.scenes.repose import ReposeSpec, run_repose
 from jaxregolith.scenes.repose_files import write_repose_outputs
 from jaxregolith.scenes.shear import ShearSpec, run_shear
@@ -170,7 +172,7 @@ class SceneSpec:
                 isinstance(self.replicates, int) and self.replicates >= 1):
             raise InputError(f"replicates = {self.replicates!r} must be an integer >= 1",
                              parameter="replicates")
-        if self.replicates != 1 and self.kind not in ("shear", "penetration"):
+        if self.replicates != 1 and self.kind not in ("excavation", "shear", "penetration"):
             raise InputError(f"replicates = {self.replicates}: a {self.kind} scene runs once")
 
     @property
@@ -187,12 +189,19 @@ class SceneSpec:
         return self
 
 
-def run_scene(scene: SceneSpec, out, *, progress: bool = True, command=None) -> dict:
+def run_scene(scene: SceneSpec, out, *, progress: bool = True, command=None, workers=None,
+              scheduler=None) -> dict:
     """Run ``scene`` and write its command's files into ``out``; returns the summary dict
     (what the command's ``summary.json`` holds). ``command``: the command line the files
-    record (default: this process's). Inputs are checked before anything is written."""
+    record (default: this process's). Inputs are checked before anything is written.
+    An excavation's replicates run as tasks (:func:`~.replicates.run_replicates`: ``workers``
+    local processes, default one per core, or the Dask ``scheduler`` at that address)."""
     t0 = time.perf_counter()
     c = scene.validate().case
+    if scene.kind == "excavation" and scene.replicates > 1:
+        cmd = command or " ".join(["jaxregolith"] + sys.argv[1:])
+        return run_replicates(c.run_one_kwargs(), out, scene.replicates, workers=workers,
+                              scheduler=scheduler, progress=progress, command=cmd)
     if scene.kind == "excavation":
         return run_one(out=out, progress=progress, command=command, **c.run_one_kwargs())
     if scene.kind == "shear":

@@ -69,7 +69,7 @@ def _table(**sub):
 #: Every kind's keys (dotted names for tables' keys: ``bed.bulk_density_kg_m3``).
 KEYS = {
     "excavation": {
-        **_COMMON, **_GRAVITY, "dt_fraction": _num("(of the Rayleigh time)"),
+        **_COMMON, **_GRAVITY, "dt_fraction": _num("(of the Rayleigh time)"), **_REPS,
         "bed": _table(bulk_density_kg_m3=Key("number", "a number in kg/m^3", True),
                       method=_choice(*BED_METHODS), **_SEED,
                       sized_for_entry_angle_deg=_num("in deg"), length_m=_num("in m"),
@@ -150,7 +150,8 @@ _PARAMS = {
                    "bed_entry_angle": "bed.sized_for_entry_angle_deg", "gravity": "gravity_m_s2",
                    "angular_speed": "motion.angular_speed_deg_s", "dt_fraction": "dt_fraction",
                    "cull_margin_d": "culling.margin_d",
-                   "checkpoint_every_samples": "output.checkpoint_every_samples"},
+                   "checkpoint_every_samples": "output.checkpoint_every_samples",
+                   "replicates": "replicates"},
     **{k: {**{f: key for key, f in m.items()}, "normal_stress": "normal_stresses_Pa",
            "box_width_d": "box_width_d", "replicates": "replicates"}
        for k, m in _FIELDS.items() if k != "excavation"},
