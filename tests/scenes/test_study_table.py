@@ -105,26 +105,6 @@ def pinned_stand_in(entry, rho, g, scale, case, **kw):
     return s
 
 
-def test_study_workers_are_pinned_and_rows_keep_their_order(tmp_path):
-    import os
-
-    if len(os.sched_getaffinity(0)) < 2:
-        pytest.skip("one CPU: the study runs its cases in this process, no workers to test")
-    rows = study.run_study(tmp_path, (30.0, 50.0), (1524.0,), ("earth", "moon"), scale="tiny",
-                           progress=False, workers=2, runner=pinned_stand_in)
-    assert [(r["gravity"], r["digging_angle_deg"]) for r in rows] == [
-        ("earth", 30.0), ("earth", 50.0), ("moon", 30.0), ("moon", 50.0)]
-    assert [r["peak_torque_Nm"] > 0.1 for r in rows] == [True, True, False, False]
-    sets = [sorted(c) for c in tasks.cpu_sets(2)]
-    for r in ("earth_30deg_1524", "earth_50deg_1524", "moon_30deg_1524", "moon_50deg_1524"):
-        s = json.loads((tmp_path / r / "summary.json").read_text())
-        assert s["cpus"] in sets and s["progress"] is False
-        assert s["pid"] != os.getpid()
-    assert (tmp_path / "results.csv").is_file() and (tmp_path / "study.png").is_file()
-    assert all(json.loads((tmp_path / r / "summary.json").read_text())["devices"] == 1
-               for r in ("earth_30deg_1524", "moon_50deg_1524"))  # one XLA device per CPU
-
-
 def flaky_stand_in(entry, rho, g, scale, case, **kw):
     """Fails at 1787 kg/m^3 always, and at 30 deg on its first try only (a file in the case's
     folder counts the tries)."""
@@ -141,6 +121,12 @@ def flaky_stand_in(entry, rho, g, scale, case, **kw):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_failed_case_is_retried_once_then_reported_and_the_others_kept(tmp_path, workers):
+    """In this process (1) and on two Dask workers, each pinned to its own CPU with one XLA
+    device (2): the failed cases are named, the others written in the table's order."""
+    import os
+
+    if workers > 1 and len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one CPU: the study runs its cases in this process, no workers to test")
     with pytest.raises(tasks.TasksFailed) as err:
         study.run_study(tmp_path, (30.0, 50.0), (1524.0, 1787.0), ("earth",), scale="tiny",
                         progress=False, workers=workers, runner=flaky_stand_in)
@@ -156,6 +142,12 @@ def test_a_failed_case_is_retried_once_then_reported_and_the_others_kept(tmp_pat
         table = list(csv.DictReader(l for l in fh if not l.startswith("#")))
     assert [(r["digging_angle_deg"], r["bulk_density_kg_m3"]) for r in table] == [
         ("30.0", "1524.0"), ("50.0", "1524.0")]
+    sets = [sorted(c) for c in tasks.cpu_sets(workers)]
+    for case in ("earth_30deg_1524", "earth_50deg_1524"):
+        s = json.loads((tmp_path / case / "summary.json").read_text())
+        assert s["devices"] == 1  # one XLA device per CPU (the session has one, too)
+        if workers > 1:
+            assert s["cpus"] in sets and s["pid"] != os.getpid() and s["progress"] is False
 
 
 def seeded_stand_in(entry, rho, g, scale, case, **kw):
