@@ -13,18 +13,15 @@ __all__ = ["PinnedJaxWorker"]
 
 class PinnedJaxWorker(WorkerPlugin):
     """Pin the worker process to its CPU set (chosen by the worker's name, 0..k-1 in a
-    LocalCluster) with one XLA CPU device per CPU, and the parent's float64 setting, before
-    the worker's first JAX computation."""
+    LocalCluster) with one XLA CPU device per CPU, before the worker's first JAX computation
+    (the float64 setting comes with each task: :func:`~.tasks.run_tasks`)."""
 
     name = "jaxregolith-pinned-jax"
 
-    def __init__(self, sets: list[set[int]], x64: bool):
+    def __init__(self, sets: list[set[int]]):
         self.sets = [sorted(s) for s in sets]
-        self.x64 = x64
 
     def setup(self, worker):
-        import jax
-
         try:
             index = int(worker.name)
         except (TypeError, ValueError):
@@ -32,4 +29,3 @@ class PinnedJaxWorker(WorkerPlugin):
         cpus = set(self.sets[index % len(self.sets)])
         pin_process(cpus)
         cpu_devices(len(cpus))
-        jax.config.update("jax_enable_x64", self.x64)

@@ -37,16 +37,13 @@ def plot_sweep(path, rotation_deg, torque_Nm, resistance_N, title: str = "") -> 
     return _save(plt, fig, path, title)
 
 
-def plot_sweep_band(path, rotation_deg, torques_Nm, title: str = "") -> Path:
-    """Replicates' torque curves ``[N, samples]``: their mean with the 95 % interval of the mean
-    as a band (Student's t), each replicate faint behind."""
-    from scipy import stats
-
+def plot_sweep_band(path, rotation_deg, torques_Nm, mean_Nm, half_Nm, title: str = "") -> Path:
+    """Replicates' torque curves ``[N, samples]`` faint, their mean ``mean_Nm`` and a band of
+    half-width ``half_Nm`` (the 95 % interval of the mean) around it."""
     plt = _plt()
     tq = np.asarray(torques_Nm, dtype=np.float64)
     n = tq.shape[0]
-    mean = tq.mean(axis=0)
-    half = float(stats.t.ppf(0.975, n - 1)) * tq.std(axis=0, ddof=1) / np.sqrt(n)
+    mean, half = np.asarray(mean_Nm), np.asarray(half_Nm)
     fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
     for k in range(n):
         ax.plot(rotation_deg, tq[k], color="0.6", lw=0.6, alpha=0.6,

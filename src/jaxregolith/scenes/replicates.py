@@ -36,7 +36,7 @@ from jaxregolith.scenes.tasks import TasksFailed, run_tasks, runs_here
 from jaxregolith.scenes.workflow import json_default, run_one
 
 __all__ = ["replicate_dir", "curve_scalars", "aggregate", "write_replicate_outputs",
-           "run_replicates", "finished_summary", "FIRST_DEG"]
+           "run_replicates", "finished_summary", "ci95_halfwidth", "FIRST_DEG"]
 
 #: The opening stretch of rotation whose mean torque is reported apart [deg].
 FIRST_DEG = 5.0
@@ -44,6 +44,14 @@ FIRST_DEG = 5.0
 #: Summary entries that describe the run rather than measure it (kept from replicate 0).
 _DESCRIPTIVE = ("command", "jaxregolith_version", "git_commit", "materials", "scene", "bed",
                 "scale_report", "snapshots", "pivot_m")
+
+
+def ci95_halfwidth(std, n: int):
+    """Half-width of the 95 % confidence interval of a mean of ``n`` samples with sample
+    standard deviation ``std`` (Student's t, n - 1 degrees of freedom; NaN for n = 1)."""
+    if n < 2:
+        return std * math.nan
+    return float(stats.t.ppf(0.975, n - 1)) * std / math.sqrt(n)
 
 
 def replicate_dir(out, k: int) -> Path:
@@ -73,14 +81,13 @@ def aggregate(summaries: list[dict]) -> dict:
         raise InputError("aggregate needs at least one replicate's summary")
     keys = [k for k, v in summaries[0].items() if _numeric(v) and k not in _DESCRIPTIVE
             and all(_numeric(s.get(k)) for s in summaries)]
-    t = float(stats.t.ppf(0.975, n - 1)) if n > 1 else math.nan
     out = {}
     for k in keys:
         vals = np.array([float(s[k]) for s in summaries])
         std = float(np.std(vals, ddof=1)) if n > 1 else math.nan
         out[f"{k}_mean"] = float(np.mean(vals))
         out[f"{k}_std"] = std
-        out[f"{k}_ci95"] = t * std / math.sqrt(n) if n > 1 else math.nan
+        out[f"{k}_ci95"] = ci95_halfwidth(std, n)
         out[f"{k}_replicates"] = [s[k] for s in summaries]
     return out
 
@@ -103,7 +110,7 @@ def write_replicate_outputs(out, summaries: list[dict], seeds: list[int]) -> dic
     tq = np.stack([c.torque_Nm for c in curves])
     res = np.stack([c.columns["resistance_N"] for c in curves])
     std = np.std(tq, axis=0, ddof=1)
-    ci = float(stats.t.ppf(0.975, n - 1)) * std / math.sqrt(n)
+    ci = ci95_halfwidth(std, n)
     cols = {"rotation_deg": th, "depth_m": curves[0].columns["depth_m"],
             "torque_Nm": tq.mean(axis=0), "torque_std_Nm": std, "torque_ci95_Nm": ci,
             **{f"torque_replicate_{k}_Nm": tq[k] for k in range(n)},
@@ -118,7 +125,7 @@ def write_replicate_outputs(out, summaries: list[dict], seeds: list[int]) -> dic
     summary = {"replicates": n, "seeds": list(seeds), **aggregate(rows),
                "complete": all(s.get("complete", False) for s in summaries)}
     summary.update({k: summaries[0][k] for k in _DESCRIPTIVE if k in summaries[0]})
-    plot_sweep_band(out / "torque.png", th, tq,
+    plot_sweep_band(out / "torque.png", th, tq, cols["torque_Nm"], ci,
                     title=f"DEM: mean of {n} replicates (seeds {seeds[0]}-{seeds[-1]}), "
                           f"entry {entry:g} deg, band: 95 % interval of the mean")
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))

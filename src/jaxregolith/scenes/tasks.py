@@ -173,7 +173,7 @@ def _distributed(fn, tasks, scheduler, sets, retries, bar):
         if cluster is not None:
             from jaxregolith.scenes._dask_worker import PinnedJaxWorker
 
-            client.register_plugin(PinnedJaxWorker(sets, bool(jax.config.jax_enable_x64)))
+            client.register_plugin(PinnedJaxWorker(sets))
         x64 = bool(jax.config.jax_enable_x64)
         futures = {client.submit(_with_parents_floats, fn, x64, args, key=f"jaxregolith-{key}",
                                  retries=retries, pure=False): key for key, args in tasks.items()}
