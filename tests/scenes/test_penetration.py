@@ -23,8 +23,13 @@ SPEC = pen.PenetrationSpec(scale="tiny", bulk_density=1350.0, base_diameter=0.01
 
 
 @pytest.fixture(scope="module")
-def bed(tmp_path_factory):
-    return pen.prepare_bed(SPEC, cache_dir=tmp_path_factory.mktemp("pen-bed"))
+def bed_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("pen-bed")
+
+
+@pytest.fixture(scope="module")
+def bed(bed_dir):
+    return pen.prepare_bed(SPEC, cache_dir=bed_dir)
 
 
 @pytest.fixture(scope="module")
@@ -117,3 +122,25 @@ def test_a_bed_too_shallow_for_the_depth_is_refused(bed):
 
     with pytest.raises(InputError, match="max_depth"):
         pen.penetrate_once(replace(SPEC, max_depth=0.03), bed)
+
+
+def test_a_replicate_as_a_dask_task_equals_the_run_here(run, bed, bed_dir, tmp_path, monkeypatch):
+    """A replicate not yet done runs as a task on a pinned single-device Dask worker (forced
+    here for one replicate, which would otherwise run in this process): it is saved, equals
+    the run here bit for bit, and a rerun reads it back."""
+    import shutil
+
+    shutil.copytree(bed_dir, tmp_path / "checkpoint")
+    calls = []
+    real = pen.run_or_raise
+    monkeypatch.setattr(pen, "runs_here", lambda *a: False)
+    monkeypatch.setattr(pen, "run_or_raise", lambda fn, tasks, **k: calls.append(
+        (list(tasks), k["workers"])) or real(fn, tasks, **k))
+    runs = pen.run_penetration(SPEC, tmp_path, workers=2)
+    assert calls == [(["replicate 0"], 2)]
+    np.testing.assert_array_equal(runs[0].resistance_kPa, run.resistance_kPa)
+    np.testing.assert_array_equal(runs[0].floor_force_N, run.floor_force_N)
+    monkeypatch.setattr(pen, "penetrate_once", lambda *a, **k: pytest.fail("recomputed"))
+    again = pen.run_penetration(SPEC, tmp_path, workers=2)
+    np.testing.assert_array_equal(again[0].resistance_kPa, run.resistance_kPa)
+    assert len(calls) == 1

@@ -140,8 +140,9 @@ def test_run_scene_runs_the_lab_tests_as_their_commands_did(monkeypatch, tmp_pat
         ("run_penetration", (pen, tmp_path)),
         ("write_penetration_outputs", (tmp_path, pen, "run_penetration-result")),
         ("run_repose", (rep,)), ("write_repose_outputs", (tmp_path, rep, "run_repose-result"))]
-    assert calls[0][2] == {"replicates": 2, "progress": False}
-    assert calls[2][2] == {"replicates": 3, "progress": False}
+    tasks = {"workers": None, "scheduler": None}
+    assert calls[0][2] == {"replicates": 2, "progress": False, **tasks}
+    assert calls[2][2] == {"replicates": 3, "progress": False, **tasks}
     assert calls[4][2] == {"progress": True}
     assert calls[1][2]["wall_s"] >= 0 and calls[3][2]["wall_s"] >= 0
 

@@ -209,3 +209,29 @@ def test_a_pour_surface_energy_shares_the_pour_of_the_test_at_that_energy():
     assert fixed[0].mats.particle_particle.surface_energy_J_m2 == 0.0  # the test keeps its own
     with pytest.raises(InputError, match="surface_energy"):
         replace(base, pour_surface_energy=-1.0).validate()
+
+
+def test_a_run_as_a_dask_task_equals_the_run_here(tested, tmp_path, monkeypatch):
+    """The one run not yet done (1000 Pa; 300 Pa is copied in as done) is sheared as a task
+    on a pinned single-device Dask worker (forced: one task would otherwise run here), from
+    the pour cached here: it equals this process's run bit for bit, and the envelope is the
+    same."""
+    import shutil
+
+    out, result, _ = tested
+    shutil.copytree(out / "checkpoint", tmp_path / "checkpoint")
+    done = shear._run_path(tmp_path, SPEC, 0, 300.0)
+    done.parent.mkdir()
+    shutil.copy(shear._run_path(out, SPEC, 0, 300.0), done)
+    calls = []
+    real = shear.run_or_raise
+    monkeypatch.setattr(shear, "runs_here", lambda *a: False)
+    monkeypatch.setattr(shear, "run_or_raise", lambda fn, tasks, **k: calls.append(
+        list(tasks)) or real(fn, tasks, **k))
+    tasks = shear.run_shear(SPEC, tmp_path, replicates=1, workers=2)
+    assert calls == [["pour 0"], ["replicate 0 at 1000 Pa"]]
+    for here, there in zip(result.runs[0], tasks.runs[0]):
+        assert there.normal_stress_Pa == here.normal_stress_Pa
+        np.testing.assert_array_equal(there.shear_stress_Pa, here.shear_stress_Pa)
+        np.testing.assert_array_equal(there.final_pos, here.final_pos)
+    assert tasks.peak.cohesion_Pa == result.peak.cohesion_Pa

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from jaxregolith.cli._common import option_names
 from jaxregolith.cli.dem_materials import add_materials_options, materials_from_args
-from jaxregolith.cli.dem_run import add_out_options, destination, finish
+from jaxregolith.cli.dem_run import add_out_options, add_task_options, destination, finish
 from jaxregolith.errors import InputError
 from jaxregolith.params import resolve_gravity
 from jaxregolith.scenes.penetration import ASABE_CONE, PenetrationSpec
@@ -126,6 +126,7 @@ def _add_run_options(p, replicates_say: str) -> None:
                         "(default 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the first pour")
     add_out_options(p)
+    add_task_options(p, "the pours and the runs not yet done")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_materials_options(p)
 

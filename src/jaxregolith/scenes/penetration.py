@@ -32,7 +32,6 @@ a test run again goes on from there.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import pickle
@@ -53,7 +52,9 @@ from jaxregolith.errors import InputError
 from jaxregolith.io.materials import Materials
 from jaxregolith.params import gravity_preset
 from jaxregolith.scenes import bed as _bed
+from jaxregolith.scenes.run_files import load_run, save_run
 from jaxregolith.scenes.scales import get_scale, scale_materials
+from jaxregolith.scenes.tasks import run_or_raise, runs_here
 
 __all__ = ["PenetrationSpec", "PenetrationRun", "run_penetration", "penetrate_once",
            "prepare_bed", "TABLE4_DEPTHS_M", "ASABE_CONE"]
@@ -351,42 +352,43 @@ def _boundary_displacements(pos0, pos, bed: _bed.Bed, axis, spec: PenetrationSpe
                  for m in (near_floor, at_edge))
 
 
-def _save_run(path: Path, run: PenetrationRun) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: v for k, v in run.__dict__.items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in run.__dict__.items() if not isinstance(v, np.ndarray)
-            and v is not None}
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
-    os.replace(tmp, path)
+def _done_path(out, spec: PenetrationSpec, rep: int) -> Path:
+    return Path(out) / "runs" / f"rep{rep}_{spec.pour_key(rep)}.npz"
 
 
-def _load_run(path: Path) -> PenetrationRun:
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files if k != "meta"}
-        return PenetrationRun(**arrays, **json.loads(str(z["meta"])))
+def _replicate(spec: PenetrationSpec, rep: int, out, progress=False, bed=None):
+    """One replicate: its pour (cached), the penetration (checkpointed), saved (a task)."""
+    b = bed if bed is not None else prepare_bed(
+        spec, rep, cache_dir=None if out is None else Path(out) / "checkpoint",
+        progress=progress)
+    ck = _checkpoint_path(out, spec, rep)
+    run = penetrate_once(spec, b, checkpoint=ck, progress=progress)
+    if out is not None:
+        save_run(_done_path(out, spec, rep), run)
+        if ck is not None and ck.is_file():
+            ck.unlink()
+    return run
 
 
 def run_penetration(spec: PenetrationSpec, out=None, replicates: int = 1, progress=False,
-                    bed=None) -> list:
+                    bed=None, workers=1, scheduler=None) -> list:
     """Every replicate's :class:`PenetrationRun` (pours from seeds ``seed``, ``seed + 1``, ...;
     poured beds cached in ``out/checkpoint``, finished runs kept in ``out/runs``, so that a
-    test run again skips what is done). ``bed``: a prepared bed for one replicate (tests)."""
+    test run again skips what is done). With ``out``, the replicates not yet done are Dask
+    tasks (:func:`~.tasks.run_tasks`: ``workers`` local processes, None: one per core, or the
+    cluster at ``scheduler``); the default, ``workers=1``, runs them here one after another.
+    ``bed``: a prepared bed for one replicate (tests; runs here)."""
     spec.validate()
+    if out is not None and bed is None:
+        pending = [rep for rep in range(replicates) if not _done_path(out, spec, rep).is_file()]
+        if pending and not runs_here(workers, scheduler, len(pending)):
+            run_or_raise(_replicate, {f"replicate {rep}": (spec, rep, out) for rep in pending},
+                         workers=workers, scheduler=scheduler, progress=progress,
+                         desc="penetrations")
     runs = []
     for rep in range(replicates):
-        done_path = None if out is None else Path(out) / "runs" / f"rep{rep}_{spec.pour_key(rep)}.npz"
-        if done_path is not None and done_path.is_file():
-            runs.append(_load_run(done_path))
-            continue
-        b = bed if bed is not None else prepare_bed(
-            spec, rep, cache_dir=None if out is None else Path(out) / "checkpoint",
-            progress=progress)
-        ck = _checkpoint_path(out, spec, rep)
-        run = penetrate_once(spec, b, checkpoint=ck, progress=progress)
-        if done_path is not None:
-            _save_run(done_path, run)
-            if ck is not None and ck.is_file():
-                ck.unlink()
-        runs.append(run)
+        if out is not None and _done_path(out, spec, rep).is_file():
+            runs.append(load_run(_done_path(out, spec, rep), PenetrationRun))
+        else:
+            runs.append(_replicate(spec, rep, out, progress, bed))
     return runs

@@ -32,7 +32,7 @@ from scipy import stats
 from jaxregolith.errors import InputError
 from jaxregolith.io.torque_csv import read_torque_csv, write_torque_csv
 from jaxregolith.scenes.plots import plot_sweep_band
-from jaxregolith.scenes.tasks import TasksFailed, run_tasks, runs_here
+from jaxregolith.scenes.tasks import run_or_raise, runs_here
 from jaxregolith.scenes.workflow import json_default, run_one
 
 __all__ = ["replicate_dir", "curve_scalars", "aggregate", "write_replicate_outputs",
@@ -161,12 +161,10 @@ def run_replicates(run_one_kwargs: dict, out, replicates: int, *, workers=None, 
     summaries = {k: finished_summary(replicate_dir(out, k)) for k in range(replicates)}
     pending = [k for k, s in summaries.items() if s is None]
     serial = runs_here(workers, scheduler, len(pending))
-    tasks = {k: (dict(run_one_kwargs, seed=seeds[k]), replicate_dir(out, k),
-                 progress and serial, command) for k in pending}
-    results, failures = run_tasks(_run_replicate, tasks, workers=workers, scheduler=scheduler,
-                                  progress=progress, desc="replicates")
-    summaries.update(results)
-    if failures:
-        raise TasksFailed({f"replicate {k} (seed {seeds[k]})": f.error
-                           for k, f in failures.items()})
+    tasks = {f"replicate {k} (seed {seeds[k]})": (dict(run_one_kwargs, seed=seeds[k]),
+                                                  replicate_dir(out, k), progress and serial,
+                                                  command) for k in pending}
+    results = run_or_raise(_run_replicate, tasks, workers=workers, scheduler=scheduler,
+                           progress=progress, desc="replicates")
+    summaries.update({k: results[f"replicate {k} (seed {seeds[k]})"] for k in pending})
     return write_replicate_outputs(out, [summaries[k] for k in range(replicates)], seeds)

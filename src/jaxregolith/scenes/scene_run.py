@@ -194,8 +194,9 @@ def run_scene(scene: SceneSpec, out, *, progress: bool = True, command=None, wor
     """Run ``scene`` and write its command's files into ``out``; returns the summary dict
     (what the command's ``summary.json`` holds). ``command``: the command line the files
     record (default: this process's). Inputs are checked before anything is written.
-    An excavation's replicates run as tasks (:func:`~.replicates.run_replicates`: ``workers``
-    local processes, default one per core, or the Dask ``scheduler`` at that address)."""
+    An excavation's replicates and a lab test's runs are tasks (:func:`~.tasks.run_tasks`:
+    ``workers`` local processes, default one per core, or the Dask ``scheduler`` at that
+    address)."""
     t0 = time.perf_counter()
     c = scene.validate().case
     if scene.kind == "excavation" and scene.replicates > 1:
@@ -205,13 +206,15 @@ def run_scene(scene: SceneSpec, out, *, progress: bool = True, command=None, wor
     if scene.kind == "excavation":
         return run_one(out=out, progress=progress, command=command, **c.run_one_kwargs())
     if scene.kind == "shear":
-        result = run_shear(c, out, replicates=scene.replicates, progress=progress)
+        result = run_shear(c, out, replicates=scene.replicates, progress=progress,
+                           workers=workers, scheduler=scheduler)
         return write_shear_outputs(out, result, command=command,
                                    wall_s=time.perf_counter() - t0)
     if scene.kind == "tool":
         return run_tool_scene(c, out, progress=progress, command=command)
     if scene.kind == "penetration":
-        runs = run_penetration(c, out, replicates=scene.replicates, progress=progress)
+        runs = run_penetration(c, out, replicates=scene.replicates, progress=progress,
+                               workers=workers, scheduler=scheduler)
         return write_penetration_outputs(out, c, runs, command=command,
                                          wall_s=time.perf_counter() - t0)
     result = run_repose(c, progress=progress)

@@ -62,9 +62,11 @@ from jaxregolith.dem.plates import box_sides
 from jaxregolith.errors import InputError
 from jaxregolith.io.materials import Materials
 from jaxregolith.scenes import bed as _bed
+from jaxregolith.scenes.run_files import load_run, save_run
 from jaxregolith.scenes.mohr_coulomb import Envelope, fit_envelope
 from jaxregolith.scenes.scales import get_scale, scale_materials
 from jaxregolith.scenes.servo import PlatenServo, stiffness_estimate
+from jaxregolith.scenes.tasks import run_or_raise, runs_here
 
 __all__ = ["ShearSpec", "ShearRun", "ShearResult", "EXCAVATION_STRESSES_PA", "LAB_STRESSES_PA",
            "run_shear", "prepare_specimen", "shear_once", "bond_number"]
@@ -443,30 +445,40 @@ def _run_path(out: Path, spec: ShearSpec, rep: int, sigma: float) -> Path:
     return out / "runs" / f"rep{rep}_sigma{sigma:g}Pa_{key}.npz"
 
 
-def _save_run(path: Path, run: ShearRun):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: v for k, v in asdict(run).items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in asdict(run).items() if not isinstance(v, np.ndarray) and v is not None}
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
-    os.replace(tmp, path)
+def _pour_task(spec: ShearSpec, rep: int, out: Path) -> None:
+    """A replicate's pour, cached in ``out/checkpoint`` (a task: module level)."""
+    prepare_specimen(spec, rep, cache_dir=out / "checkpoint")
 
 
-def _load_run(path: Path) -> ShearRun:
-    with np.load(path) as z:
-        meta = json.loads(str(z["meta"]))
-        arrays = {k: z[k] for k in z.files if k != "meta"}
-    return ShearRun(**meta, **arrays)
+def _shear_task(spec: ShearSpec, rep: int, sigma: float, out: Path) -> None:
+    """One (replicate, normal stress) run from its cached pour, saved (a task)."""
+    sp = prepare_specimen(spec, rep, cache_dir=out / "checkpoint")
+    save_run(_run_path(out, spec, rep, sigma), shear_once(spec, sp, sigma))
 
 
-def run_shear(spec: ShearSpec, out=None, replicates: int = 1, progress=False) -> ShearResult:
+def run_shear(spec: ShearSpec, out=None, replicates: int = 1, progress=False, workers=1,
+              scheduler=None) -> ShearResult:
     """Run the test: ``replicates`` pours (seeds ``spec.seed + k``), each sheared at every
     normal stress, and fit the envelopes. With ``out`` each finished run is saved under
-    ``out/runs`` (a rerun skips it) and the pours are cached under ``out/checkpoint``."""
+    ``out/runs`` (a rerun skips it) and the pours are cached under ``out/checkpoint``; the
+    runs not yet done are then Dask tasks (:func:`~.tasks.run_tasks`: ``workers`` local
+    processes, None: one per core, or the cluster at ``scheduler``), the pours first; the
+    default, ``workers=1``, runs them here one after another."""
     spec.validate()
     if not (isinstance(replicates, int) and replicates >= 1):
         raise InputError(f"replicates = {replicates!r} must be an integer >= 1")
     out = None if out is None else Path(out)
+    if out is not None:
+        pending = [(rep, float(sigma)) for rep in range(replicates)
+                   for sigma in spec.normal_stresses
+                   if not _run_path(out, spec, rep, float(sigma)).is_file()]
+        if pending and not runs_here(workers, scheduler, len(pending)):
+            where = dict(workers=workers, scheduler=scheduler, progress=progress)
+            run_or_raise(_pour_task, {f"pour {rep}": (spec, rep, out)
+                                      for rep in sorted({r for r, _ in pending})},
+                         desc="pours", **where)
+            run_or_raise(_shear_task, {f"replicate {rep} at {sigma:g} Pa": (spec, rep, sigma, out)
+                                       for rep, sigma in pending}, desc="shear runs", **where)
     runs, specimens = [], []
     for rep in range(replicates):
         sp = prepare_specimen(spec, rep, cache_dir=None if out is None else out / "checkpoint",
@@ -476,11 +488,11 @@ def run_shear(spec: ShearSpec, out=None, replicates: int = 1, progress=False) ->
         for sigma in spec.normal_stresses:
             path = None if out is None else _run_path(out, spec, rep, float(sigma))
             if path is not None and path.is_file():
-                row.append(_load_run(path))
+                row.append(load_run(path, ShearRun))
                 continue
             run = shear_once(spec, sp, float(sigma), progress=progress)
             if path is not None:
-                _save_run(path, run)
+                save_run(path, run)
             row.append(run)
         runs.append(row)
     sig = [r.normal_stress_Pa for row in runs for r in row]

@@ -33,8 +33,8 @@ from tqdm.auto import tqdm
 from jaxregolith._xla import usable_cores
 from jaxregolith.errors import InputError
 
-__all__ = ["run_tasks", "TaskFailure", "TasksFailed", "cpu_sets", "default_workers", "pin_process",
-           "runs_here"]
+__all__ = ["run_tasks", "run_or_raise", "TaskFailure", "TasksFailed", "cpu_sets",
+           "default_workers", "pin_process", "runs_here"]
 
 
 @dataclass(frozen=True)
@@ -154,6 +154,16 @@ def run_tasks(fn, tasks: dict, *, workers: int | None = None, scheduler: str | N
     finally:
         if bar is not None:
             bar.close()
+
+
+def run_or_raise(fn, tasks: dict, **kwargs) -> dict:
+    """:func:`run_tasks` for runs that save their own results (a lab test's runs, the
+    replicates): the results by key, or :class:`TasksFailed` naming every task that failed
+    twice after the others have finished (``tasks``' keys are the names it gives)."""
+    results, failures = run_tasks(fn, tasks, **kwargs)
+    if failures:
+        raise TasksFailed({k: f.error for k, f in failures.items()})
+    return results
 
 
 def _distributed(fn, tasks, scheduler, sets, retries, bar):
