@@ -339,22 +339,23 @@ def test_sigterm_is_an_exit_143_and_the_handler_is_restored(monkeypatch, capsys)
     assert issubclass(Terminated, Exception)
 
 
-def test_a_study_on_dask_workers_equals_the_serial_run(tmp_path, bed_file, full):
-    """Two cases of a study on two pinned Dask worker processes (one CPU, one XLA device
-    each): the 1524 kg/m^3 case's torque equals, bit for bit, the same scene run in this
-    process with one device (the ``full`` fixture: the study's default culling leaves every
-    particle of this bed mobile). The two cases share the one bed, poured (here: found) in this
-    process before the workers start."""
-    from jaxregolith.scenes.study import run_study
+def test_a_study_on_dask_workers_equals_the_serial_run(tmp_path, bed_file, full, monkeypatch):
+    """A study's case on a pinned Dask worker process (one CPU, one XLA device; forced for
+    one case, which would otherwise run here): its torque equals, bit for bit, the same scene
+    run in this process with one device (the ``full`` fixture: the study's default culling
+    leaves every particle of this bed mobile). The bed is poured (here: found) in this process
+    before the worker starts. (Cases on two workers, their order and failures:
+    tests/scenes/test_study_table.py, with stand-in runners.)"""
+    from jaxregolith.scenes import study
 
     if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("one CPU: the study runs its cases in this process, no workers to test")
     (tmp_path / "beds").mkdir()
     shutil.copy(bed_file, tmp_path / "beds" / bed_file.name)
-    rows = run_study(tmp_path, (20.0,), (1524.0, 1314.0), ("earth",), scale="tiny",
-                     progress=False, workers=2)
-    assert [r["bulk_density_kg_m3"] for r in rows] == [1524.0, 1314.0]
+    monkeypatch.setattr(study, "runs_here", lambda *a: False)
+    rows = study.run_study(tmp_path, (20.0,), (1524.0,), ("earth",), scale="tiny",
+                           progress=False, workers=2)
+    assert [r["bulk_density_kg_m3"] for r in rows] == [1524.0]
     np.testing.assert_array_equal(rows[0]["torque_Nm"], full.torque_Nm)
     assert rows[0]["steps"] == full.steps
-    assert not np.array_equal(rows[1]["torque_Nm"], full.torque_Nm)  # the lighter soil's own
     assert sorted(p.name for p in (tmp_path / "beds").iterdir()) == [bed_file.name]
