@@ -1,0 +1,192 @@
+"""How good is the truncated-window gradient of the excavation torque? (issue 14, item 2)
+
+For ``--replicates`` pours (seeds ``--seed``, ``--seed + 1``, ...) of one excavation scene, the
+dig is run forward to the start of sample interval ``--start-sample``; from there the mean scoop
+torque over a window of W steps is differentiated in reverse mode with respect to the
+particle--particle contact parameters (:class:`jaxregolith.scenes.dig_gradient.TorqueWindow`).
+The reference is the derivative of the *ensemble mean* of the same observable with the whole
+history in it: central finite differences, each replicate dug from its pour at theta +- h e_j
+(common random numbers: the same pours on both sides), step ``--rel-step`` x theta_j.
+
+Reported per window length W: the mean autodiff gradient and the finite-difference gradient
+(with its standard error from the replicates' differences), their cosine similarity and
+relative error, and the spread (standard deviation) of the per-replicate autodiff gradients;
+wall time of each part. ``--json`` writes it all, ``--plot`` draws cosine and relative error
+against W.
+
+Usage::
+
+    python benchmarks/dem_gradient_quality.py [--scale tiny] [--replicates 8]
+        [--windows 10 30 100 300 1000] [--start-sample 5] [--rel-step 0.05]
+        [--json PATH] [--plot PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from jaxregolith.scenes import excavation as ex  # noqa: E402
+from jaxregolith.scenes.bed_cache import prepare_bed  # noqa: E402
+from jaxregolith.scenes.dig import setup_rig  # noqa: E402
+from jaxregolith.scenes.dig_gradient import TorqueWindow, advance, with_contact  # noqa: E402
+
+
+def _scene(args, seed):
+    scene = ex.make_scene(args.entry_angle, args.bulk_density, args.gravity, args.scale,
+                          seed=seed)
+    return replace(scene, wall_list_margin_d=scene.wall_list_margin_d or 2.0)
+
+
+def _replicate(args, seed, names, bar):
+    """Autodiff gradients (per window) and the +-h window values of one pour."""
+    sc = _scene(args, seed)
+    bed = prepare_bed(sc, cache_dir=args.work)
+    rig = setup_rig(sc, bed, jnp.float64)
+    p0 = rig.params
+    x0 = np.array([float(getattr(p0.pp, n)) for n in names])
+    out = {"seed": seed, "x0": x0.tolist(), "ad": {}, "value": {}, "plus": {}, "minus": {}}
+    t0 = time.perf_counter()
+    st = advance(rig, None, p0, args.start_sample)
+    out["forward_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for w in args.windows:
+        win = TorqueWindow(rig, st, p0, args.start_sample, w, names, _every(w))
+        v, g = win.value_and_grad(x0)
+        out["value"][w], out["ad"][w] = v, g.tolist()
+    out["ad_s"] = time.perf_counter() - t0
+    bar.update(1)
+    t0 = time.perf_counter()
+    for j, _ in enumerate(names):
+        for sign, key in ((1.0, "plus"), (-1.0, "minus")):
+            x = x0.copy()
+            x[j] += sign * args.rel_step * x0[j]
+            p = with_contact(p0, names, [jnp.asarray(v, jnp.float64) for v in x])
+            sj = advance(rig, None, p, args.start_sample)
+            for w in args.windows:
+                win = TorqueWindow(rig, sj, p, args.start_sample, w, names)
+                out[key].setdefault(w, [None] * len(names))[j] = win.value(x)
+            bar.update(1)
+    out["fd_s"] = time.perf_counter() - t0
+    return out
+
+
+def _every(w: int) -> int | None:
+    """A checkpoint interval dividing w near sqrt(w) (memory ~ sqrt(w) states)."""
+    if w < 64:
+        return None
+    k = int(math.isqrt(w))
+    while w % k:
+        k -= 1
+    return k
+
+
+def summarise(reps, names, windows, rel_step):
+    x0 = np.array(reps[0]["x0"])
+    h = rel_step * x0
+    rows = []
+    for w in windows:
+        ad = np.array([r["ad"][w] for r in reps])                       # [R, P]
+        diff = np.array([(np.array(r["plus"][w]) - np.array(r["minus"][w])) / (2 * h)
+                         for r in reps])                                 # [R, P]
+        g_ad, g_fd = ad.mean(0), diff.mean(0)
+        se_fd = diff.std(0, ddof=1) / math.sqrt(len(reps)) if len(reps) > 1 else np.nan * g_fd
+        # scale each parameter by its value: a relative change of each parameter
+        a, b = g_ad * x0, g_fd * x0
+        cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+        rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+        rows.append({"window_steps": w, "cosine": cos, "relative_error": rel,
+                     "ad_mean": g_ad.tolist(), "ad_std": ad.std(0, ddof=1).tolist()
+                     if len(reps) > 1 else None, "fd_mean": g_fd.tolist(),
+                     "fd_se": np.asarray(se_fd).tolist(),
+                     "torque_mean_Nm": float(np.mean([r["value"][w] for r in reps]))})
+    return rows
+
+
+def plot(rows, dt, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w = np.array([r["window_steps"] for r in rows])
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+    ax[0].semilogx(w * dt * 1e3, [r["cosine"] for r in rows], "o-")
+    ax[0].set(xlabel="window [ms]", ylabel="cosine(autodiff, FD of the mean)", ylim=(-1.05, 1.05))
+    ax[1].loglog(w * dt * 1e3, [r["relative_error"] for r in rows], "o-")
+    ax[1].set(xlabel="window [ms]", ylabel="relative error")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle("truncated-window gradient of the scoop torque against finite differences")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scale", default="tiny", choices=("tiny", "cpu"))
+    ap.add_argument("--entry-angle", type=float, default=10.0, help="degrees (default 10)")
+    ap.add_argument("--bulk-density", type=float, default=1524.0)
+    ap.add_argument("--gravity", default="earth")
+    ap.add_argument("--replicates", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--windows", type=int, nargs="+", default=[10, 30, 100, 300, 1000])
+    ap.add_argument("--start-sample", type=int, default=5,
+                    help="the window starts this many sample intervals after entry")
+    ap.add_argument("--rel-step", type=float, default=0.05,
+                    help="finite-difference step over each parameter's value")
+    ap.add_argument("--names", nargs="+",
+                    default=["surface_energy", "static_friction", "rolling_friction"])
+    ap.add_argument("--work", type=Path, default=Path("benchmarks/results/gradient_quality"),
+                    help="poured beds are cached here")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--plot", type=Path)
+    args = ap.parse_args(argv)
+    scene = _scene(args, args.seed)
+    names = tuple(args.names)
+    t0 = time.perf_counter()
+    bar = tqdm(total=args.replicates * (1 + 2 * len(names)), desc="digs", unit="dig")
+    reps = [_replicate(args, args.seed + r, names, bar) for r in range(args.replicates)]
+    bar.close()
+    rows = summarise(reps, names, args.windows, args.rel_step)
+    dt = float(setup_rig(scene, prepare_bed(scene, cache_dir=args.work), jnp.float64).dt)
+    print(f"{args.scale} scale, {args.replicates} replicates, window from sample "
+          f"{args.start_sample}, FD step {args.rel_step:g} x value; parameters {', '.join(names)}")
+    print(f"{'W [steps]':>10} {'W [ms]':>8} {'cosine':>8} {'rel err':>8}   autodiff (x theta)"
+          "   FD of the mean (x theta) +- se")
+    x0 = np.array(reps[0]["x0"])
+    for r in rows:
+        ad = np.array(r["ad_mean"]) * x0
+        fd = np.array(r["fd_mean"]) * x0
+        se = np.array(r["fd_se"]) * x0
+        print(f"{r['window_steps']:>10} {r['window_steps'] * dt * 1e3:>8.2f} {r['cosine']:>8.3f} "
+              f"{r['relative_error']:>8.3f}   {np.array2string(ad, precision=3)}   "
+              f"{np.array2string(fd, precision=3)} +- {np.array2string(se, precision=2)}")
+    result = {"scale": args.scale, "entry_angle_deg": args.entry_angle,
+              "bulk_density": args.bulk_density, "gravity": args.gravity, "names": list(names),
+              "replicates": args.replicates, "start_sample": args.start_sample,
+              "rel_step": args.rel_step, "dt_s": dt, "rows": rows, "runs": reps,
+              "wall_s": time.perf_counter() - t0, "argv": sys.argv[1:]}
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1, default=float))
+    if args.plot:
+        plot(rows, dt, args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

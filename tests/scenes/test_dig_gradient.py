@@ -1,0 +1,78 @@
+"""The truncated-window torque gradient (scenes/dig_gradient.py) on the tiny dig: reverse mode
+against central differences of the same window, one compile for new values, a window that fell
+short is never a silent answer, bad inputs named. (The engine's step is checked with
+jax.test_util.check_grads, orders 1 and 2, in tests/dem/test_gradients.py; through this window
+order 2 cost 3.5 minutes of compiling.)"""
+
+from dataclasses import replace
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxregolith.errors import InputError
+from jaxregolith.scenes import dig_gradient as dg
+from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.dig import setup_rig
+
+# one xdist worker runs this module whole (--dist loadgroup): the dig is run forward once
+pytestmark = pytest.mark.xdist_group("dig-gradient")
+
+#: Steps of the window: a few contact times, where one trajectory's derivative is still
+#: smooth at the finite differences' step (rolling friction's cap makes the torque kinked at
+#: relative changes of 1e-4 over 20 steps: measured, docs/dem-gradients.md).
+STEPS = 4
+
+
+@pytest.fixture(scope="module")
+def window(tiny_scene, tiny_bed_cache):
+    scene = replace(tiny_scene, wall_list_margin_d=2.0)
+    rig = setup_rig(scene, prepare_bed(scene, cache_dir=tiny_bed_cache), jnp.float64)
+    state = dg.advance(rig, None, rig.params, 2)   # the scoop 2 degrees into the bed
+    return dg.TorqueWindow(rig, state, rig.params, 2, STEPS)
+
+
+def test_reverse_mode_equals_central_differences_of_the_window(window):
+    x0 = window.x0()
+    np.testing.assert_array_equal(x0, [window.params.pp.surface_energy,
+                                       window.params.pp.static_friction,
+                                       window.params.pp.rolling_friction])
+    v, g = window.value_and_grad(x0)
+    assert v == pytest.approx(window.value(x0), rel=1e-12)
+    assert np.all(np.abs(g) > 0)
+    for k in range(3):
+        h = 1e-6 * float(x0[k])
+        e = np.zeros(3)
+        e[k] = h
+        fd = (window.value(x0 + e) - window.value(x0 - e)) / (2 * h)
+        assert g[k] == pytest.approx(fd, rel=1e-5), window.names[k]
+
+
+def test_new_values_reuse_the_compiled_gradient(window):
+    x0 = window.x0()
+    window.value_and_grad(x0)
+    n = dg._value_and_grad._cache_size()
+    v1, g1 = window.value_and_grad(x0 * 1.01)
+    v2, _ = window.value_and_grad(x0 * 0.99)
+    assert dg._value_and_grad._cache_size() == n
+    assert v1 != v2 and np.all(np.isfinite(g1))
+
+
+def test_a_window_that_fell_short_raises():
+    ok = (np.bool_(False), np.float64(1e-4), np.int32(-1))
+    dg.TorqueWindow._checked(ok)
+    with pytest.raises(RuntimeError, match="overflowed"):
+        dg.TorqueWindow._checked((np.bool_(True),) + ok[1:])
+    with pytest.raises(RuntimeError, match="shorter window"):
+        dg.TorqueWindow._checked((ok[0], np.float64(-1e-6), ok[2]))
+    with pytest.raises(RuntimeError, match="diverged at step 7"):
+        dg.TorqueWindow._checked(ok[:2] + (np.int32(7),))
+
+
+def test_bad_inputs_are_named(window):
+    with pytest.raises(InputError, match="'cohesion'.*surface_energy"):
+        dg.TorqueWindow(window.rig, window.state, window.params, 2, STEPS, names=("cohesion",))
+    with pytest.raises(InputError, match="n_steps = 0"):
+        dg.TorqueWindow(window.rig, window.state, window.params, 2, 0)
+    with pytest.raises(InputError, match="one per name"):
+        window.value(jnp.ones(2))
