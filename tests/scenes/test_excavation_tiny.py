@@ -178,32 +178,6 @@ def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, culled, tmp_path):
                                atol=1e-4 * np.max(np.abs(every)))
 
 
-def test_the_lists_are_sized_once_for_the_whole_dig(scene, bed):
-    """Every stretch's scoop and floor lists, at the bed's start positions, fit the capacity
-    planned for the whole dig (parking to exit), so the step has one shape and compiles once;
-    a list longer than the plan (a stretch redone with a doubled margin) gets its own rung."""
-    from dataclasses import replace
-
-    from jaxregolith.scenes.dig import setup_rig
-
-    rig = setup_rig(replace(scene, wall_list_margin_d=2.0), bed, jnp.float64)
-    lists, pos = rig.lists, rig.bed.pos[rig.idx]
-    floor_cap, scoop_cap = lists.planned
-    assert 0 < scoop_cap <= lists.n and 0 < floor_cap <= lists.n
-    stretches = [(rig.theta_park, -scene.entry_angle)] + [
-        (rig.theta(k), rig.theta(k + 1)) for k in range(rig.n_samples)]
-    sizes = []
-    for th0, th1 in stretches:
-        walls = lists.walls(rig.walls, pos, th0, th1)
-        assert [w.candidates.shape[0] for w in walls] == [floor_cap, scoop_cap]
-        sizes.append(int(np.sum(np.asarray(walls[1].candidates) < lists.n)))
-    # the plan is the union of the stretches' lists (one swept volume): not much longer
-    assert max(sizes) <= scoop_cap < 2.0 * 1.25 * sum(sizes)
-    wide = lists.walls(rig.walls, pos, *stretches[len(stretches) // 2], margin=50 * lists.margin)
-    assert wide[1].candidates.shape[0] > scoop_cap
-    assert lists.walls(rig.walls, pos, *stretches[1])[1].candidates.shape[0] == scoop_cap
-
-
 ARGS = ["dem", "excavate", "--entry-angle", "10", "--bulk-density", "1524", "--gravity", "earth",
         "--scale", "tiny", "--no-progress", "--checkpoint-every", "1"]
 

@@ -79,16 +79,12 @@ class WallLists:
     those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
     (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
-    the margin doubled. Each list is padded to one capacity planned for the whole dig
-    (:meth:`plan`): the rung of the engine's sqrt(2) ladder
-    (:func:`~jaxregolith.dem.capacity.ladder_capacity`) holding the particles within the margin
-    of everything the scoop sweeps from its parking angle to the exit, at the bed's start
-    positions. A stretch whose list outgrows it (one redone with a doubled margin) gets the rung
-    of its own size for that stretch only. So a dig compiles its step once: sized per stretch
-    instead, a CPU-scale dig's list climbed 181 -> 1,448 in 7 rungs, a ~13 s recompile each
-    (docs/roofline.md), where testing the planned list every step costs nothing measurable;
-    and a stretch redone with a wide margin does not leave every later stretch testing that
-    wide list.
+    the margin doubled. Each stretch's list is padded to a rung of the engine's sqrt(2) ladder
+    (:func:`~jaxregolith.dem.capacity.ladder_capacity` of its size): one compile per rung a run
+    uses (a few), and a stretch redone with a wide margin does not leave every later stretch
+    testing that wide list (with one capacity for the whole run, grown and never shrunk, a
+    CPU-scale dig tested 3,040 particles against the scoop every step where its lists held 688 on
+    average).
     """
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
@@ -102,8 +98,7 @@ class WallLists:
         self.dtype = dtype
         self.period = _period(bed)
         self.redone = 0
-        self.capacity = [None, None]  # floor, scoop: the last stretch's
-        self.planned = [0, 0]  # floor, scoop (:meth:`plan`)
+        self.capacity = [None, None]  # floor, scoop
         self.sizes = []
         self._dist = jax.jit(_sh.swept_distance)
 
@@ -115,16 +110,6 @@ class WallLists:
         dist = np.asarray(self._dist(self.shovel, jnp.asarray(d + pivot, self.dtype),
                                      jnp.asarray(lo, self.dtype), jnp.asarray(hi, self.dtype)))
         return x[:, 2] - self.radius, dist - self.radius  # floor, tool
-
-    def plan(self, pos, th0, th1):
-        """Fix the lists' capacity for a dig that sweeps [th0, th1] from positions ``pos``:
-        the rung holding every mobile particle within the margin of the floor and of the whole
-        swept volume (class docstring). Returns the planned (floor, scoop) capacities."""
-        if self.enabled:
-            gaps = self._gaps(pos, th0, th1)
-            self.planned = [min(ladder_capacity(int(np.sum(self.mobile & (g <= self.margin)))),
-                                max(self.n, 1)) for g in gaps]
-        return tuple(self.planned)
 
     def _padded(self, ids, capacity):
         out = np.full(capacity, self.n, np.int32)
@@ -139,8 +124,7 @@ class WallLists:
         gaps = self._gaps(pos, th0, th1)
         ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
         for k, i in enumerate(ids):
-            own = min(ladder_capacity(i.size), max(self.n, 1))
-            self.capacity[k] = own if own > self.planned[k] else self.planned[k]
+            self.capacity[k] = min(ladder_capacity(i.size), max(self.n, 1))
         self.sizes.append(ids[1].size)
         ref = jnp.asarray(pos, self.dtype)
         return tuple(replace(w, candidates=self._padded(i, c), ref_pos=ref,
@@ -164,6 +148,5 @@ class WallLists:
             return {"wall_list_margin_m": None}
         return {"wall_list_margin_m": self.margin, "wall_list_capacity": self.capacity[1],
                 "floor_list_capacity": self.capacity[0],
-                "wall_list_planned": self.planned[1], "floor_list_planned": self.planned[0],
                 "wall_list_mean": float(np.mean(self.sizes)) if self.sizes else 0.0,
                 "wall_lists_redone": self.redone}

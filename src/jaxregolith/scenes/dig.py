@@ -195,9 +195,6 @@ def setup_rig(scene: ExcavationScene, bed: Bed, dtype) -> Rig:
     # whole sample intervals that end at (or within one step before) theta = +alpha
     n_samples = max(int(round(math.degrees(2.0 * scene.entry_angle) / scene.sample_deg)), 1)
     seg = max(int(math.floor(sweep_t / n_samples / dt)), 1)
-    # one list capacity for the whole dig, from parking to exit: one compile of the step
-    lists.plan(bed.pos[idx], theta_park,
-               -scene.entry_angle + scene.angular_speed * n_samples * seg * float(dt))
     return Rig(scene, bed, dtype, params, shovel, cfg, walls, lists, idx, mobile, kept,
                 theta_park, n_relax, n_approach, seg, n_samples)
 
