@@ -37,12 +37,12 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
 
 from jaxregolith.scenes import excavation as ex  # noqa: E402
 from jaxregolith.scenes.bed_cache import prepare_bed  # noqa: E402
 from jaxregolith.scenes.dig import setup_rig  # noqa: E402
 from jaxregolith.scenes.dig_gradient import TorqueWindow, advance, with_contact  # noqa: E402
+from jaxregolith.scenes.tasks import run_or_raise  # noqa: E402
 
 
 def _scene(args, seed):
@@ -51,7 +51,7 @@ def _scene(args, seed):
     return replace(scene, wall_list_margin_d=scene.wall_list_margin_d or 2.0)
 
 
-def _replicate(args, seed, names, bar):
+def _replicate(args, seed, names):
     """Autodiff gradients (per window) and the +-h window values of one pour."""
     sc = _scene(args, seed)
     bed = prepare_bed(sc, cache_dir=args.work)
@@ -68,7 +68,6 @@ def _replicate(args, seed, names, bar):
         v, g = win.value_and_grad(x0)
         out["value"][w], out["ad"][w] = v, g.tolist()
     out["ad_s"] = time.perf_counter() - t0
-    bar.update(1)
     t0 = time.perf_counter()
     for j, _ in enumerate(names):
         for sign, key in ((1.0, "plus"), (-1.0, "minus")):
@@ -79,7 +78,6 @@ def _replicate(args, seed, names, bar):
             for w in args.windows:
                 win = TorqueWindow(rig, sj, p, args.start_sample, w, names)
                 out[key].setdefault(w, [None] * len(names))[j] = win.value(x)
-            bar.update(1)
     out["fd_s"] = time.perf_counter() - t0
     return out
 
@@ -152,15 +150,21 @@ def main(argv=None) -> int:
                     default=["surface_energy", "static_friction", "rolling_friction"])
     ap.add_argument("--work", type=Path, default=Path("benchmarks/results/gradient_quality"),
                     help="poured beds are cached here")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="replicates run as Dask tasks on this many workers (default one per core)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args(argv)
     scene = _scene(args, args.seed)
     names = tuple(args.names)
     t0 = time.perf_counter()
-    bar = tqdm(total=args.replicates * (1 + 2 * len(names)), desc="digs", unit="dig")
-    reps = [_replicate(args, args.seed + r, names, bar) for r in range(args.replicates)]
-    bar.close()
+    # the pours first, here (the workers read them), then one task per replicate
+    for r in range(args.replicates):
+        prepare_bed(_scene(args, args.seed + r), cache_dir=args.work, progress=True)
+    reps = run_or_raise(_replicate, {f"replicate {r}": (args, args.seed + r, names)
+                                     for r in range(args.replicates)},
+                        workers=args.jobs, desc="replicates")
+    reps = [reps[f"replicate {r}"] for r in range(args.replicates)]
     rows = summarise(reps, names, args.windows, args.rel_step)
     dt = float(setup_rig(scene, prepare_bed(scene, cache_dir=args.work), jnp.float64).dt)
     print(f"{args.scale} scale, {args.replicates} replicates, window from sample "
