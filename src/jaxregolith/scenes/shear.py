@@ -459,11 +459,10 @@ def _shear_task(spec: ShearSpec, rep: int, sigma: float, out: Path) -> None:
 def run_shear(spec: ShearSpec, out=None, replicates: int = 1, progress=False, workers=1,
               scheduler=None) -> ShearResult:
     """Run the test: ``replicates`` pours (seeds ``spec.seed + k``), each sheared at every
-    normal stress, and fit the envelopes. With ``out`` each finished run is saved under
-    ``out/runs`` (a rerun skips it) and the pours are cached under ``out/checkpoint``; the
-    runs not yet done are then Dask tasks (:func:`~.tasks.run_tasks`: ``workers`` local
-    processes, None: one per core, or the cluster at ``scheduler``), the pours first; the
-    default, ``workers=1``, runs them here one after another."""
+    normal stress, and fit the envelopes. With ``out``, finished runs are saved in ``out/runs``
+    (a rerun skips them), pours cached in ``out/checkpoint``, and the runs not yet done are
+    Dask tasks, the pours first (:func:`~.tasks.run_tasks`: ``workers`` local processes,
+    None: one per core, or the cluster at ``scheduler``; the default 1 runs them here)."""
     spec.validate()
     if not (isinstance(replicates, int) and replicates >= 1):
         raise InputError(f"replicates = {replicates!r} must be an integer >= 1")
@@ -484,17 +483,15 @@ def run_shear(spec: ShearSpec, out=None, replicates: int = 1, progress=False, wo
         sp = prepare_specimen(spec, rep, cache_dir=None if out is None else out / "checkpoint",
                               progress=progress)
         specimens.append(sp)
-        row = []
-        for sigma in spec.normal_stresses:
-            path = None if out is None else _run_path(out, spec, rep, float(sigma))
+        runs.append([])
+        for sigma in map(float, spec.normal_stresses):
+            path = None if out is None else _run_path(out, spec, rep, sigma)
             if path is not None and path.is_file():
-                row.append(load_run(path, ShearRun))
+                runs[-1].append(load_run(path, ShearRun))
                 continue
-            run = shear_once(spec, sp, float(sigma), progress=progress)
+            runs[-1].append(shear_once(spec, sp, sigma, progress=progress))
             if path is not None:
-                save_run(path, run)
-            row.append(run)
-        runs.append(row)
+                save_run(path, runs[-1][-1])
     sig = [r.normal_stress_Pa for row in runs for r in row]
     peak = fit_envelope(sig, [r.peak_Pa for row in runs for r in row])
     resid = fit_envelope(sig, [r.residual_Pa for row in runs for r in row])
