@@ -14,6 +14,8 @@ relative error, and the spread (standard deviation) of the per-replicate autodif
 wall time of each part. ``--json`` writes it all, ``--plot`` draws cosine and relative error
 against W.
 
+Each replicate's result is saved under ``--work`` when it ends, so an interrupted run resumes.
+
 Usage::
 
     python benchmarks/dem_gradient_quality.py [--scale tiny] [--replicates 8]
@@ -51,8 +53,21 @@ def _scene(args, seed):
     return replace(scene, wall_list_margin_d=scene.wall_list_margin_d or 2.0)
 
 
+def _saved(args, seed, names) -> Path:
+    """Where a replicate's result is kept (a rerun with the same settings reads it back)."""
+    key = f"{args.scale}_{args.entry_angle:g}_{args.bulk_density:g}_{args.gravity}_" \
+          f"s{args.start_sample}_h{args.rel_step:g}_{'-'.join(names)}_" \
+          f"w{'-'.join(map(str, args.windows))}_seed{seed}"
+    return Path(args.work) / "gradient_runs" / f"{key}.json"
+
+
 def _replicate(args, seed, names):
-    """Autodiff gradients (per window) and the +-h window values of one pour."""
+    """Autodiff gradients (per window) and the +-h window values of one pour (saved)."""
+    path = _saved(args, seed, names)
+    if path.is_file():
+        out = json.loads(path.read_text())
+        return {k: ({int(w): v for w, v in out[k].items()} if isinstance(out[k], dict) else out[k])
+                for k in out}
     sc = _scene(args, seed)
     bed = prepare_bed(sc, cache_dir=args.work)
     rig = setup_rig(sc, bed, jnp.float64)
@@ -79,6 +94,10 @@ def _replicate(args, seed, names):
                 win = TorqueWindow(rig, sj, p, args.start_sample, w, names)
                 out[key].setdefault(w, [None] * len(names))[j] = win.value(x)
     out["fd_s"] = time.perf_counter() - t0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, default=float))
+    tmp.replace(path)
     return out
 
 
