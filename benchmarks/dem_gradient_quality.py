@@ -19,7 +19,7 @@ Each replicate's result is saved under ``--work`` when it ends, so an interrupte
 Usage::
 
     python benchmarks/dem_gradient_quality.py [--scale tiny] [--replicates 8]
-        [--windows 10 30 100 300 1000] [--start-sample 5] [--rel-step 0.05]
+        [--windows 10 30 100 300] [--start-sample 5] [--rel-step 0.05]
         [--json PATH] [--plot PATH]
 """
 
@@ -160,7 +160,9 @@ def main(argv=None) -> int:
     ap.add_argument("--gravity", default="earth")
     ap.add_argument("--replicates", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--windows", type=int, nargs="+", default=[10, 30, 100, 300, 1000])
+    ap.add_argument("--windows", type=int, nargs="+", default=[10, 30, 100, 300],
+                    help="window lengths [steps]; one list serves a window, so a window much "
+                         "longer than a sample interval can outrun it and is refused")
     ap.add_argument("--start-sample", type=int, default=5,
                     help="the window starts this many sample intervals after entry")
     ap.add_argument("--rel-step", type=float, default=0.05,
