@@ -55,15 +55,11 @@ def main(argv=None) -> int:
     n, kept = rig.seg, rig.idx.size
     print(f"{kept} particles simulated ({int(rig.mobile.sum())} mobile), {n} steps an "
           f"interval, dt {rig.dt:.3g} s, {devices} device(s)")
-    state = rig.initial_state()
-    state = rig.lists.simulate(state, rig.params, rig.cfg, rig.walls, rig.n_relax + rig.n_approach,
-                               rig.theta_park, -scene.entry_angle).state
+    state = rig.entered()
     intervals = []
     for k in range(a.samples):
-        th0 = rig.theta(k)
         t = time.perf_counter()
-        state = rig.lists.simulate(state, rig.params, rig.cfg, rig.walls, n, th0,
-                                   th0 + scene.angular_speed * n * rig.dt).state
+        state = rig.interval(state, k).state
         intervals.append({"interval": k, "s": time.perf_counter() - t,
                           "lists": list(rig.lists.capacity)})
         print(f"interval {k}: {intervals[-1]['s']:.2f} s, lists (floor, scoop) "

@@ -131,17 +131,27 @@ class WallLists:
                              slack=jnp.asarray(g, self.dtype))
                      for w, i, g, c in zip(walls, ids, gaps, self.capacity))
 
+    def stretch(self, walls, pos, th0, th1, run):
+        """``run(walls with the lists of [th0, th1])`` -> (result, least untested room), redone
+        with the margin doubled while a particle outside the lists could have reached a wall
+        (room < 0). Returns (result, the walls it ran with)."""
+        margin = self.margin
+        while True:
+            w = self.walls(walls, pos, th0, th1, margin)
+            res, room = run(w)
+            if not self.enabled or float(room) >= 0.0:
+                return res, w
+            self.redone += 1
+            margin *= 2.0
+
     def simulate(self, state, params, cfg, walls, n_steps, th0, th1):
         """The engine's ``simulate`` over one stretch with the lists, redone while they were
         too short."""
-        margin = self.margin
-        while True:
-            w = self.walls(walls, state.particles.pos, th0, th1, margin)
+        def run(w):
             res = simulate(state, params, cfg, w, n_steps=n_steps, chunk=n_steps)
-            if not self.enabled or float(np.min(res.outputs.untested_room)) >= 0.0:
-                return res
-            self.redone += 1
-            margin *= 2.0
+            return res, np.min(res.outputs.untested_room)
+
+        return self.stretch(walls, state.particles.pos, th0, th1, run)[0]
 
     def info(self) -> dict:
         if not self.enabled:

@@ -156,6 +156,24 @@ class Rig:
                           self.lists.walls(self.walls, parts.pos, self.theta_park,
                                            -self.scene.entry_angle))
 
+    def entered(self, params=None):
+        """The state at entry (theta = -alpha): the bed relaxed with the scoop parked, then the
+        scoop turned to the entry angle; at ``params`` (default the rig's)."""
+        state = self.initial_state()
+        if self.n_relax + self.n_approach:
+            state = self.lists.simulate(state, self.params if params is None else params,
+                                        self.cfg, self.walls, self.n_relax + self.n_approach,
+                                        self.theta_park, -self.scene.entry_angle).state
+        return state
+
+    def interval(self, state, k: int, params=None):
+        """The engine's result (``simulate``) over sample interval ``k`` from ``state``, with
+        the scoop's and the floor's lists of that stretch; at ``params`` (default the rig's)."""
+        th0 = self.theta(k)
+        return self.lists.simulate(state, self.params if params is None else params, self.cfg,
+                                   self.walls, self.seg, th0,
+                                   th0 + self.scene.angular_speed * self.seg * self.dt)
+
 
 def setup_rig(scene: ExcavationScene, bed: Bed, dtype) -> Rig:
     params = scene_params(scene, bed.particle_density, dtype=dtype)
@@ -272,9 +290,7 @@ def _loop(rig: Rig, prog: _Progress, save, *, progress, on_sample, snapshot,
     try:
         while prog.done < n:
             t0 = time.perf_counter()
-            th0 = rig.theta(prog.done)
-            res = rig.lists.simulate(prog.state, rig.params, rig.cfg, rig.walls, rig.seg, th0,
-                                     th0 + scene.angular_speed * rig.seg * rig.dt)
+            res = rig.interval(prog.state, prog.done)
             wt = res.outputs.wall_torque[:, 1, :]
             wf = res.outputs.wall_force[:, 1, :]
             prog = replace(prog, state=res.state, torque=prog.torque + (float(np.mean(wt[:, 1])),),
@@ -414,12 +430,8 @@ def run_sweep(scene: ExcavationScene, bed: Bed, *, checkpoint_dir=None,
         return replace(p, snapshots=p.snapshots + ({"tag": tag, "theta_rad": float(theta)},))
 
     if prog is None:
-        state = rig.initial_state()
         t0 = time.perf_counter()
-        if rig.n_relax + rig.n_approach:
-            state = rig.lists.simulate(state, rig.params, rig.cfg, rig.walls,
-                                       rig.n_relax + rig.n_approach, rig.theta_park,
-                                       -scene.entry_angle).state
+        state = rig.entered()
         prog = _Progress(state=state, wall_s=time.perf_counter() - t0,
                          list_capacity=tuple(rig.lists.capacity))
         prog = snapshot(prog, "entry", -scene.entry_angle)
