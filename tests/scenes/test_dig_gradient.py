@@ -1,6 +1,7 @@
 """The truncated-window torque gradient (scenes/dig_gradient.py) on the tiny dig: reverse mode
-against central differences of the same window, one compile for new values, a window that fell
-short is never a silent answer, bad inputs named. (The engine's step is checked with
+against central differences of the same window, forward mode in stretches with fresh lists
+against reverse mode (and the restarted tangent against a run from the stretch's start), one
+compile for new values, a window that fell short is never a silent answer, bad inputs named. (The engine's step is checked with
 jax.test_util.check_grads, orders 1 and 2, in tests/dem/test_gradients.py; through this window
 order 2 cost 3.5 minutes of compiling.)"""
 
@@ -58,6 +59,35 @@ def test_new_values_reuse_the_compiled_gradient(window):
     assert v1 != v2 and np.all(np.isfinite(g1))
 
 
+def test_forward_mode_in_stretches_equals_reverse_mode_of_the_window(window):
+    """Forward mode along the window in two stretches, each with the lists of its own start,
+    gives the reverse-mode gradient of the one-list window; the value run the same torques."""
+    rig, x0 = window.rig, window.x0()
+    _, g_rev = window.value_and_grad(x0)
+    sens = dg.torque_along(rig, window.state, window.params, 2, STEPS, window.names,
+                           stretch_steps=STEPS // 2)
+    assert sens.stretches == 2 and sens.d_torque.shape == (STEPS, 3)
+    v, g = sens.window(STEPS)
+    assert v == pytest.approx(window.value(x0), rel=1e-12)
+    np.testing.assert_allclose(g, g_rev, rtol=1e-9)
+    plain = dg.torque_along(rig, window.state, window.params, 2, STEPS, stretch_steps=STEPS // 2)
+    np.testing.assert_array_equal(plain.torque, sens.torque)
+    assert plain.d_torque is None and plain.window(1)[1] is None
+    # restarted at each stretch: the second stretch's derivatives are those of a run that
+    # starts from the first stretch's end state
+    again = dg.torque_along(rig, window.state, window.params, 2, STEPS, window.names,
+                            stretch_steps=STEPS // 2, restart=True)
+    np.testing.assert_array_equal(again.d_torque[:STEPS // 2], sens.d_torque[:STEPS // 2])
+    first = dg.torque_along(rig, window.state, window.params, 2, STEPS // 2, window.names,
+                            stretch_steps=STEPS // 2)
+    second = dg.torque_along(rig, first.final, window.params, 2, STEPS // 2, window.names,
+                             stretch_steps=STEPS // 2)
+    np.testing.assert_allclose(again.d_torque[STEPS // 2:], second.d_torque, rtol=1e-9)
+    assert not np.allclose(again.d_torque[STEPS // 2:], sens.d_torque[STEPS // 2:], rtol=1e-3)
+    with pytest.raises(InputError, match="window of 5 steps: choose 1 to 4"):
+        sens.window(5)
+
+
 def test_a_window_that_fell_short_raises():
     ok = (np.bool_(False), np.float64(1e-4), np.int32(-1))
     dg.TorqueWindow._checked(ok)
@@ -76,3 +106,7 @@ def test_bad_inputs_are_named(window):
         dg.TorqueWindow(window.rig, window.state, window.params, 2, 0)
     with pytest.raises(InputError, match="one per name"):
         window.value(jnp.ones(2))
+    with pytest.raises(InputError, match="stretch_steps = 0"):
+        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, stretch_steps=0)
+    with pytest.raises(InputError, match="'cohesion'"):
+        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, names=("cohesion",))

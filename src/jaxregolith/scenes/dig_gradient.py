@@ -53,15 +53,9 @@ def advance(rig: Rig, state, params, samples: int):
     """The dig's state after the relaxation, the approach (``state`` None: from the bed) and
     ``samples`` sample intervals, at ``params``."""
     if state is None:
-        state = rig.initial_state()
-        if rig.n_relax + rig.n_approach:
-            state = rig.lists.simulate(state, params, rig.cfg, rig.walls,
-                                       rig.n_relax + rig.n_approach, rig.theta_park,
-                                       -rig.scene.entry_angle).state
+        state = rig.entered(params)
     for k in range(samples):
-        th0 = rig.theta(k)
-        state = rig.lists.simulate(state, params, rig.cfg, rig.walls, rig.seg, th0,
-                                   rig.theta(k + 1)).state
+        state = rig.interval(state, k, params).state
     return state
 
 
@@ -149,3 +143,134 @@ class TorqueWindow:
         (v, aux), g = _value_and_grad(*self._args(x))
         self._checked(aux)
         return float(v), np.asarray(g)
+
+
+# ---------------------------------------------------------------------------------------------
+# Forward mode along the dig: every window's gradient from one run
+# ---------------------------------------------------------------------------------------------
+
+
+def _floats(tree):
+    """(the inexact leaves of ``tree``, a function putting such leaves back into it)."""
+    leaves, tdef = jax.tree.flatten(tree)
+    mask = [jnp.issubdtype(jnp.result_type(x), jnp.inexact) for x in leaves]
+
+    def put(floats):
+        it = iter(floats)
+        return tdef.unflatten([next(it) if m else x for x, m in zip(leaves, mask)])
+
+    return [x for x, m in zip(leaves, mask) if m], put
+
+
+def _stretch(state, tangent, params, cfg, walls, names, values, n_steps):
+    """One stretch of ``n_steps`` steps from ``state`` with its lists (``walls``): the scoop's
+    torque at each step and, when ``tangent`` (the state's derivative with respect to each
+    parameter, a leading axis of one per name) is given, its derivative [P, n_steps] and the
+    final state's tangent -- forward mode, carried from one stretch to the next."""
+    fl, put = _floats(state)
+
+    def run(fl, x):
+        final, out = rollout(put(fl), with_contact(params, names, x), cfg, walls,
+                             n_steps=n_steps)
+        aux = (final, final.pairs.overflow, jnp.min(out.untested_room), final.bad_step)
+        return (_floats(final)[0], out.wall_torque[:, 1, 1]), aux
+
+    if tangent is None:
+        (_, torque), aux = run(fl, values)
+        return torque, None, None, aux
+
+    def along(t_fl, t_x):
+        return jax.jvp(lambda a, b: run(a, b), (fl, values), (t_fl, t_x), has_aux=True)
+
+    eye = jnp.eye(len(names), dtype=values.dtype)
+    (_, torque), (t_final, t_torque), aux = jax.vmap(along, out_axes=(None, 0, None))(
+        tangent, eye)
+    return torque, t_torque, t_final, aux
+
+
+_stretch_jit = jax.jit(_stretch, static_argnames=("cfg", "names", "n_steps"))
+
+
+@dataclass(frozen=True)
+class TorqueSensitivity:
+    """The scoop torque [N m] at each of ``n_steps`` steps from a start state (``torque``
+    [n]) and, with forward mode, its derivative with respect to the parameters ``names``
+    *with the start state held fixed* (``d_torque`` [n, P]; None without): the truncated
+    window's derivative, for every window from that start at once (:meth:`window`);
+    ``final`` is the state after the last step."""
+
+    names: tuple
+    torque: np.ndarray
+    d_torque: np.ndarray | None
+    dt: float
+    stretches: int
+    final: object
+
+    def window(self, n_steps: int):
+        """(mean torque over the first ``n_steps`` steps, its gradient [P] or None)."""
+        if not (isinstance(n_steps, int) and 1 <= n_steps <= self.torque.size):
+            raise InputError(f"window of {n_steps!r} steps: choose 1 to {self.torque.size}",
+                             parameter="n_steps")
+        g = None if self.d_torque is None else self.d_torque[:n_steps].mean(axis=0)
+        return float(self.torque[:n_steps].mean()), g
+
+
+def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
+                 stretch_steps: int | None = None, restart: bool = False) -> TorqueSensitivity:
+    """The scoop torque at each step of the ``n_steps`` steps from ``state`` (the start of
+    sample interval ``sample`` of ``rig``'s sweep), and, when ``names`` are given, its
+    derivative with respect to those particle--particle parameters from that state.
+
+    The window is run in stretches of ``stretch_steps`` (default one sample interval), each
+    with the scoop's and the floor's lists taken from the state at its start (redone with a
+    wider margin when they were short, as the sweep does): a window may run to the end of the
+    dig. The derivative is forward mode (one tangent per parameter, carried across the
+    stretches): it costs about 1 + P forward runs and no stored states, and gives every
+    window's gradient from this start (:meth:`TorqueSensitivity.window`). A stretch whose pair
+    list overflowed or which diverged raises.
+
+    ``restart``: the tangent is set to zero at the start of every stretch, so each step's
+    derivative holds only the dependence on the parameters through the steps since its
+    stretch began (a truncation horizon of at most ``stretch_steps``, restarted along the
+    run): the estimator "truncated windows restarted from states of a forward run".
+    """
+    stretch = rig.seg if stretch_steps is None else stretch_steps
+    for name, v in (("n_steps", n_steps), ("stretch_steps", stretch)):
+        if not (isinstance(v, int) and v >= 1):
+            raise InputError(f"{name} = {v!r} must be an integer >= 1", parameter=name)
+    names = None if names is None else tuple(names)
+    if names is not None:
+        with_contact(params, names, [0.0] * len(names))  # names checked
+    dtype = state.particles.pos.dtype
+    x = jnp.zeros(0, dtype) if names is None else jnp.stack(
+        [jnp.asarray(getattr(params.pp, n), dtype) for n in names])
+    tangent = (None if names is None else
+               [jnp.zeros((len(names),) + f.shape, f.dtype) for f in _floats(state)[0]])
+    torques, d_torques, done, k = [], [], 0, 0
+    while done < n_steps:
+        n = min(stretch, n_steps - done)
+        if restart and names is not None:
+            tangent = [jnp.zeros_like(t) for t in tangent]
+        th0 = rig.theta(sample) + rig.scene.angular_speed * done * rig.dt
+        th1 = th0 + rig.scene.angular_speed * n * rig.dt
+
+        def run(w, state=state, tangent=tangent, n=n):
+            out = _stretch_jit(state, tangent, params, rig.cfg, w, names or (), x, n)
+            return out, out[3][2]
+
+        (torque, t_torque, t_final, aux), _ = rig.lists.stretch(
+            rig.walls, state.particles.pos, th0, th1, run)
+        final, overflow, _, bad = aux
+        if bool(overflow):
+            raise RuntimeError(f"the pair list overflowed in stretch {k} of the window: start "
+                               "from a state whose list has room")
+        if int(bad) != OK:
+            raise RuntimeError(f"the window diverged at step {int(bad)} (stretch {k})")
+        torques.append(np.asarray(torque))
+        if names is not None:
+            d_torques.append(np.asarray(t_torque).T)
+            tangent = t_final
+        state, done, k = final, done + n, k + 1
+    return TorqueSensitivity(names, np.concatenate(torques),
+                             None if names is None else np.concatenate(d_torques),
+                             float(rig.dt), k, state)
