@@ -14,6 +14,10 @@ from jaxregolith.scenes.shovel_mesh import sagitta, shovel_mesh_wall, shovel_tri
 
 jax.config.update("jax_enable_x64", True)
 
+# one xdist worker runs this module (--dist loadgroup): its first case pays half a minute of
+# eager compiling that the others reuse (spread over two workers, two cases paid it)
+pytestmark = pytest.mark.xdist_group("shovel-mesh")
+
 R = 0.003
 
 
