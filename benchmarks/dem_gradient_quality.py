@@ -2,8 +2,11 @@
 
 For ``--replicates`` pours (seeds ``--seed``, ``--seed + 1``, ...) of one excavation scene, the
 dig is run forward to the start of sample interval ``--start-sample``; from there the mean scoop
-torque over a window of W steps is differentiated in reverse mode with respect to the
-particle--particle contact parameters (:class:`jaxregolith.scenes.dig_gradient.TorqueWindow`).
+torque over a window of W steps is differentiated with respect to the particle--particle contact
+parameters with the start state held fixed (the truncated window): forward mode along the
+longest window gives every shorter window's gradient from the same run
+(:func:`jaxregolith.scenes.dig_gradient.torque_along`; a window longer than a sample interval
+is run in stretches with fresh scoop lists). The longest window is the rest of the dig.
 The reference is the derivative of the *ensemble mean* of the same observable with the whole
 history in it: central finite differences, each replicate dug from its pour at theta +- h e_j
 (common random numbers: the same pours on both sides), step ``--rel-step`` x theta_j.
@@ -19,7 +22,7 @@ Each replicate's result is saved under ``--work`` when it ends, so an interrupte
 Usage::
 
     python benchmarks/dem_gradient_quality.py [--scale tiny] [--replicates 8]
-        [--windows 10 30 100 300] [--start-sample 5] [--rel-step 0.05]
+        [--windows 10 30 100 300 1000 3000] [--start-sample 5] [--rel-step 0.05]
         [--json PATH] [--plot PATH]
 """
 
@@ -43,7 +46,7 @@ import numpy as np  # noqa: E402
 from jaxregolith.scenes import excavation as ex  # noqa: E402
 from jaxregolith.scenes.bed_cache import prepare_bed  # noqa: E402
 from jaxregolith.scenes.dig import setup_rig  # noqa: E402
-from jaxregolith.scenes.dig_gradient import TorqueWindow, advance, with_contact  # noqa: E402
+from jaxregolith.scenes.dig_gradient import advance, torque_along, with_contact  # noqa: E402
 from jaxregolith.scenes.tasks import run_or_raise  # noqa: E402
 
 
@@ -57,7 +60,8 @@ def _saved(args, seed, names) -> Path:
     """Where a replicate's result is kept (a rerun with the same settings reads it back)."""
     key = f"{args.scale}_{args.entry_angle:g}_{args.bulk_density:g}_{args.gravity}_" \
           f"s{args.start_sample}_h{args.rel_step:g}_{'-'.join(names)}_" \
-          f"w{'-'.join(map(str, args.windows))}_seed{seed}"
+          f"w{'-'.join(map(str, args.windows))}_r{'-'.join(map(str, args.restart_steps))}_" \
+          f"seed{seed}"
     return Path(args.work) / "gradient_runs" / f"{key}.json"
 
 
@@ -65,24 +69,28 @@ def _replicate(args, seed, names):
     """Autodiff gradients (per window) and the +-h window values of one pour (saved)."""
     path = _saved(args, seed, names)
     if path.is_file():
-        out = json.loads(path.read_text())
-        return {k: ({int(w): v for w, v in out[k].items()} if isinstance(out[k], dict) else out[k])
-                for k in out}
+        return _int_keys(json.loads(path.read_text()))
     sc = _scene(args, seed)
     bed = prepare_bed(sc, cache_dir=args.work)
     rig = setup_rig(sc, bed, jnp.float64)
     p0 = rig.params
     x0 = np.array([float(getattr(p0.pp, n)) for n in names])
-    out = {"seed": seed, "x0": x0.tolist(), "ad": {}, "value": {}, "plus": {}, "minus": {}}
+    windows = _windows(args, rig)
+    out = {"seed": seed, "x0": x0.tolist(), "ad": {}, "ad_s": {}, "value": {}, "plus": {},
+           "minus": {}}
     t0 = time.perf_counter()
     st = advance(rig, None, p0, args.start_sample)
     out["forward_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for w in args.windows:
-        win = TorqueWindow(rig, st, p0, args.start_sample, w, names, _every(w))
-        v, g = win.value_and_grad(x0)
-        out["value"][w], out["ad"][w] = v, g.tolist()
-    out["ad_s"] = time.perf_counter() - t0
+    # forward mode along the longest window: every window's truncated gradient at once; then
+    # the same with the tangent restarted every L steps
+    for est, stretch, restart in [("window", None, False)] + [
+            (f"restart {n}", n, True) for n in args.restart_steps]:
+        t0 = time.perf_counter()
+        sens = torque_along(rig, st, p0, args.start_sample, max(windows), names,
+                            stretch_steps=stretch, restart=restart)
+        out["ad"][est] = {w: sens.window(w)[1].tolist() for w in windows}
+        out["value"] = {w: sens.window(w)[0] for w in windows}
+        out["ad_s"][est] = time.perf_counter() - t0
     t0 = time.perf_counter()
     for j, _ in enumerate(names):
         for sign, key in ((1.0, "plus"), (-1.0, "minus")):
@@ -90,9 +98,9 @@ def _replicate(args, seed, names):
             x[j] += sign * args.rel_step * x0[j]
             p = with_contact(p0, names, [jnp.asarray(v, jnp.float64) for v in x])
             sj = advance(rig, None, p, args.start_sample)
-            for w in args.windows:
-                win = TorqueWindow(rig, sj, p, args.start_sample, w, names)
-                out[key].setdefault(w, [None] * len(names))[j] = win.value(x)
+            vals = torque_along(rig, sj, p, args.start_sample, max(windows))
+            for w in windows:
+                out[key].setdefault(w, [None] * len(names))[j] = vals.window(w)[0]
     out["fd_s"] = time.perf_counter() - t0
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
@@ -101,35 +109,53 @@ def _replicate(args, seed, names):
     return out
 
 
-def _every(w: int) -> int | None:
-    """A checkpoint interval dividing w near sqrt(w) (memory ~ sqrt(w) states)."""
-    if w < 64:
-        return None
-    k = int(math.isqrt(w))
-    while w % k:
-        k -= 1
-    return k
+def _windows(args, rig) -> list[int]:
+    """The window lengths [steps] that fit between the start and the end of the dig, and the
+    whole rest of the dig."""
+    rest = (rig.n_samples - args.start_sample) * rig.seg
+    if rest < 1:
+        raise SystemExit(f"--start-sample {args.start_sample}: the dig has {rig.n_samples} "
+                         "sample intervals; start earlier")
+    return sorted({w for w in args.windows if w < rest} | {rest})
 
 
-def summarise(reps, names, windows, rel_step):
+def _int_keys(obj):
+    """JSON's string keys back to the window lengths (ints) they were."""
+    if isinstance(obj, dict):
+        return {(int(k) if k.isdigit() else k): _int_keys(v) for k, v in obj.items()}
+    return obj
+
+
+def _rest(r) -> int:
+    """A replicate's longest window: the rest of its dig (its steps differ from pour to pour,
+    as each pour's time step does)."""
+    return max(r["value"])
+
+
+def summarise(reps, names, rel_step):
+    """One row per (estimator, window): the windows all replicates share, and the rest of the
+    dig (each replicate's own length)."""
     x0 = np.array(reps[0]["x0"])
     h = rel_step * x0
+    shared = sorted(set.intersection(*({w for w in r["value"] if w < _rest(r)} for r in reps)))
     rows = []
-    for w in windows:
-        ad = np.array([r["ad"][w] for r in reps])                       # [R, P]
+    for est, label in ((e, w) for e in reps[0]["ad"] for w in shared + ["rest"]):
+        keys = [(_rest(r) if label == "rest" else label) for r in reps]
+        ad = np.array([r["ad"][est][w] for r, w in zip(reps, keys)])   # [R, P]
         diff = np.array([(np.array(r["plus"][w]) - np.array(r["minus"][w])) / (2 * h)
-                         for r in reps])                                 # [R, P]
+                         for r, w in zip(reps, keys)])                  # [R, P]
         g_ad, g_fd = ad.mean(0), diff.mean(0)
         se_fd = diff.std(0, ddof=1) / math.sqrt(len(reps)) if len(reps) > 1 else np.nan * g_fd
         # scale each parameter by its value: a relative change of each parameter
         a, b = g_ad * x0, g_fd * x0
         cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
         rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
-        rows.append({"window_steps": w, "cosine": cos, "relative_error": rel,
+        rows.append({"estimator": est, "window": label, "window_steps": float(np.mean(keys)),
+                     "cosine": cos, "relative_error": rel,
                      "ad_mean": g_ad.tolist(), "ad_std": ad.std(0, ddof=1).tolist()
                      if len(reps) > 1 else None, "fd_mean": g_fd.tolist(),
                      "fd_se": np.asarray(se_fd).tolist(),
-                     "torque_mean_Nm": float(np.mean([r["value"][w] for r in reps]))})
+                     "torque_mean_Nm": float(np.mean([r["value"][w] for r, w in zip(reps, keys)]))})
     return rows
 
 
@@ -139,11 +165,15 @@ def plot(rows, dt, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    w = np.array([r["window_steps"] for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    ax[0].semilogx(w * dt * 1e3, [r["cosine"] for r in rows], "o-")
+    for est in dict.fromkeys(r["estimator"] for r in rows):
+        sel = [r for r in rows if r["estimator"] == est]
+        w = np.array([r["window_steps"] for r in sel]) * dt * 1e3
+        label = "truncated window" if est == "window" else f"{est} steps"
+        ax[0].semilogx(w, [r["cosine"] for r in sel], "o-", label=label)
+        ax[1].loglog(w, [r["relative_error"] for r in sel], "o-", label=label)
+    ax[0].legend(fontsize=8)
     ax[0].set(xlabel="window [ms]", ylabel="cosine(autodiff, FD of the mean)", ylim=(-1.05, 1.05))
-    ax[1].loglog(w * dt * 1e3, [r["relative_error"] for r in rows], "o-")
     ax[1].set(xlabel="window [ms]", ylabel="relative error")
     for a in ax:
         a.grid(alpha=0.3)
@@ -160,11 +190,14 @@ def main(argv=None) -> int:
     ap.add_argument("--gravity", default="earth")
     ap.add_argument("--replicates", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--windows", type=int, nargs="+", default=[10, 30, 100, 300],
-                    help="window lengths [steps]; one list serves a window, so a window much "
-                         "longer than a sample interval can outrun it and is refused")
+    ap.add_argument("--windows", type=int, nargs="+", default=[10, 30, 100, 300, 1000, 3000],
+                    help="window lengths [steps] (those shorter than the rest of the dig; the "
+                         "rest of the dig is always added)")
     ap.add_argument("--start-sample", type=int, default=5,
                     help="the window starts this many sample intervals after entry")
+    ap.add_argument("--restart-steps", type=int, nargs="*", default=[100, 300],
+                    help="also the estimator with the tangent restarted every this many steps "
+                         "(each is one more forward-mode run of the longest window)")
     ap.add_argument("--rel-step", type=float, default=0.05,
                     help="finite-difference step over each parameter's value")
     ap.add_argument("--names", nargs="+",
@@ -186,29 +219,34 @@ def main(argv=None) -> int:
                                      for r in range(args.replicates)},
                         workers=args.jobs, desc="replicates")
     reps = [reps[f"replicate {r}"] for r in range(args.replicates)]
-    rows = summarise(reps, names, args.windows, args.rel_step)
-    dt = float(setup_rig(scene, prepare_bed(scene, cache_dir=args.work), jnp.float64).dt)
+    rig = setup_rig(scene, prepare_bed(scene, cache_dir=args.work), jnp.float64)
+    dt = float(rig.dt)
+    rows = summarise(reps, names, args.rel_step)
     print(f"{args.scale} scale, {args.replicates} replicates, window from sample "
           f"{args.start_sample}, FD step {args.rel_step:g} x value; parameters {', '.join(names)}")
-    print(f"{'W [steps]':>10} {'W [ms]':>8} {'cosine':>8} {'rel err':>8}   autodiff (x theta)"
-          "   FD of the mean (x theta) +- se")
+    print(f"{'estimator':>12} {'W [steps]':>10} {'W [ms]':>8} {'cosine':>8} {'rel err':>8}   "
+          "autodiff (x theta)   FD of the mean (x theta) +- se")
     x0 = np.array(reps[0]["x0"])
     for r in rows:
         ad = np.array(r["ad_mean"]) * x0
         fd = np.array(r["fd_mean"]) * x0
         se = np.array(r["fd_se"]) * x0
-        print(f"{r['window_steps']:>10} {r['window_steps'] * dt * 1e3:>8.2f} {r['cosine']:>8.3f} "
+        print(f"{r['estimator']:>12} {r['window']:>10} "
+              f"{r['window_steps'] * dt * 1e3:>8.2f} "
+              f"{r['cosine']:>8.3f} "
               f"{r['relative_error']:>8.3f}   {np.array2string(ad, precision=3)}   "
               f"{np.array2string(fd, precision=3)} +- {np.array2string(se, precision=2)}")
     result = {"scale": args.scale, "entry_angle_deg": args.entry_angle,
               "bulk_density": args.bulk_density, "gravity": args.gravity, "names": list(names),
               "replicates": args.replicates, "start_sample": args.start_sample,
-              "rel_step": args.rel_step, "dt_s": dt, "rows": rows, "runs": reps,
+              "rel_step": args.rel_step, "dt_s": dt, "steps_per_sample": rig.seg,
+              "rows": rows, "runs": reps,
               "wall_s": time.perf_counter() - t0, "argv": sys.argv[1:]}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1, default=float))
     if args.plot:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
         plot(rows, dt, args.plot)
     return 0
 
