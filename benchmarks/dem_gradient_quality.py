@@ -83,11 +83,10 @@ def _replicate(args, seed, names):
     out["forward_s"] = time.perf_counter() - t0
     # forward mode along the longest window: every window's truncated gradient at once; then
     # the same with the tangent restarted every L steps
-    for est, stretch, restart in [("window", None, False)] + [
-            (f"restart {n}", n, True) for n in args.restart_steps]:
+    for est, horizon in [("window", None)] + [(f"restart {n}", n) for n in args.restart_steps]:
         t0 = time.perf_counter()
         sens = torque_along(rig, st, p0, args.start_sample, max(windows), names,
-                            stretch_steps=stretch, restart=restart)
+                            horizon=horizon)
         out["ad"][est] = {w: sens.window(w)[1].tolist() for w in windows}
         out["value"] = {w: sens.window(w)[0] for w in windows}
         out["ad_s"][est] = time.perf_counter() - t0
@@ -98,7 +97,7 @@ def _replicate(args, seed, names):
             x[j] += sign * args.rel_step * x0[j]
             p = with_contact(p0, names, [jnp.asarray(v, jnp.float64) for v in x])
             sj = advance(rig, None, p, args.start_sample)
-            vals = torque_along(rig, sj, p, args.start_sample, max(windows))
+            vals = torque_along(rig, sj, p, args.start_sample, max(windows), horizon=None)
             for w in windows:
                 out[key].setdefault(w, [None] * len(names))[j] = vals.window(w)[0]
     out["fd_s"] = time.perf_counter() - t0

@@ -65,23 +65,23 @@ def test_forward_mode_in_stretches_equals_reverse_mode_of_the_window(window):
     rig, x0 = window.rig, window.x0()
     _, g_rev = window.value_and_grad(x0)
     sens = dg.torque_along(rig, window.state, window.params, 2, STEPS, window.names,
-                           stretch_steps=STEPS // 2)
+                           horizon=None, stretch_steps=STEPS // 2)
     assert sens.stretches == 2 and sens.d_torque.shape == (STEPS, 3)
     v, g = sens.window(STEPS)
     assert v == pytest.approx(window.value(x0), rel=1e-12)
     np.testing.assert_allclose(g, g_rev, rtol=1e-9)
-    plain = dg.torque_along(rig, window.state, window.params, 2, STEPS, stretch_steps=STEPS // 2)
+    plain = dg.torque_along(rig, window.state, window.params, 2, STEPS, horizon=STEPS // 2)
     np.testing.assert_array_equal(plain.torque, sens.torque)
     assert plain.d_torque is None and plain.window(1)[1] is None
-    # restarted at each stretch: the second stretch's derivatives are those of a run that
-    # starts from the first stretch's end state
+    # restarted every two steps (the default estimator's form): the second stretch's
+    # derivatives are those of a run that starts from the first stretch's end state
     again = dg.torque_along(rig, window.state, window.params, 2, STEPS, window.names,
-                            stretch_steps=STEPS // 2, restart=True)
+                            horizon=STEPS // 2)
     np.testing.assert_array_equal(again.d_torque[:STEPS // 2], sens.d_torque[:STEPS // 2])
     first = dg.torque_along(rig, window.state, window.params, 2, STEPS // 2, window.names,
-                            stretch_steps=STEPS // 2)
+                            horizon=None, stretch_steps=STEPS // 2)
     second = dg.torque_along(rig, first.final, window.params, 2, STEPS // 2, window.names,
-                             stretch_steps=STEPS // 2)
+                             horizon=None, stretch_steps=STEPS // 2)
     np.testing.assert_allclose(again.d_torque[STEPS // 2:], second.d_torque, rtol=1e-9)
     assert not np.allclose(again.d_torque[STEPS // 2:], sens.d_torque[STEPS // 2:], rtol=1e-3)
     with pytest.raises(InputError, match="window of 5 steps: choose 1 to 4"):
@@ -107,6 +107,11 @@ def test_bad_inputs_are_named(window):
     with pytest.raises(InputError, match="one per name"):
         window.value(jnp.ones(2))
     with pytest.raises(InputError, match="stretch_steps = 0"):
-        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, stretch_steps=0)
+        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, horizon=None,
+                        stretch_steps=0)
+    with pytest.raises(InputError, match="horizon = -1"):
+        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, horizon=-1)
+    with pytest.raises(InputError, match="with horizon=None"):
+        dg.torque_along(window.rig, window.state, window.params, 2, STEPS, stretch_steps=2)
     with pytest.raises(InputError, match="'cohesion'"):
         dg.torque_along(window.rig, window.state, window.params, 2, STEPS, names=("cohesion",))

@@ -16,7 +16,10 @@ differences of the ensemble mean.
   (differentiably);
 * :func:`advance` -- the dig forward to the start of a sample interval (the sweep's own loop:
   the scoop's candidate lists, a stretch redone when they were short);
-* :class:`TorqueWindow` -- the window's mean torque and its gradient.
+* :class:`TorqueWindow` -- the window's mean torque and its gradient (reverse mode, one list);
+* :func:`torque_along` -- the torque at every step of a window of any length and its
+  forward-mode derivative, with the tangent restarted every :data:`HORIZON_STEPS` steps (the
+  default estimator, chosen from the measured curves) or never.
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from jaxregolith.dem.state import OK
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.dig import Rig
 
-__all__ = ["CONTACT_NAMES", "with_contact", "advance", "TorqueWindow"]
+__all__ = ["CONTACT_NAMES", "HORIZON_STEPS", "with_contact", "advance", "TorqueWindow",
+           "TorqueSensitivity", "torque_along"]
 
 #: The particle--particle parameters a window can be differentiated with respect to.
 CONTACT_NAMES = ("surface_energy", "static_friction", "rolling_friction", "restitution")
@@ -125,13 +129,6 @@ class TorqueWindow:
         if int(bad) != OK:
             raise RuntimeError(f"the window diverged at step {int(bad)}")
 
-    def function(self):
-        """The window's mean torque as a pure JAX function of the values (no checks of the
-        lists: for ``jax.test_util.check_grads`` and composition; :meth:`value` checks)."""
-        def f(x):
-            return _mean_torque(*self._args(x))[0]
-        return f
-
     def value(self, x) -> float:
         """The window's mean torque [N m] at parameter values ``x``."""
         v, aux = _value(*self._args(x))
@@ -215,13 +212,20 @@ class TorqueSensitivity:
         return float(self.torque[:n_steps].mean()), g
 
 
-def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
-                 stretch_steps: int | None = None, restart: bool = False) -> TorqueSensitivity:
+#: The default estimator's truncation horizon [steps]: the tangent restarts this often
+#: (chosen from benchmarks/dem_gradient_quality.py's curves, docs/dem-gradients.md).
+HORIZON_STEPS = 100
+
+
+def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None, *,
+                 horizon: int | None = HORIZON_STEPS,
+                 stretch_steps: int | None = None) -> TorqueSensitivity:
     """The scoop torque at each step of the ``n_steps`` steps from ``state`` (the start of
     sample interval ``sample`` of ``rig``'s sweep), and, when ``names`` are given, its
     derivative with respect to those particle--particle parameters from that state.
 
-    The window is run in stretches of ``stretch_steps`` (default one sample interval), each
+    The window is run in stretches of ``horizon`` steps (with ``horizon=None``:
+    ``stretch_steps``, default one sample interval), each
     with the scoop's and the floor's lists taken from the state at its start (redone with a
     wider margin when they were short, as the sweep does): a window may run to the end of the
     dig. The derivative is forward mode (one tangent per parameter, carried across the
@@ -229,13 +233,22 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
     window's gradient from this start (:meth:`TorqueSensitivity.window`). A stretch whose pair
     list overflowed or which diverged raises.
 
-    ``restart``: the tangent is set to zero at the start of every stretch, so each step's
-    derivative holds only the dependence on the parameters through the steps since its
-    stretch began (a truncation horizon of at most ``stretch_steps``, restarted along the
-    run): the estimator "truncated windows restarted from states of a forward run".
+    ``horizon`` (the default estimator, :data:`HORIZON_STEPS`): the tangent is set to zero
+    every ``horizon`` steps, so each step's derivative holds only the dependence on the
+    parameters through the steps since its stretch began (truncated windows restarted along
+    the run): bounded, with a small spread from pour to pour, but blind to the dependence
+    through the older history (its bias, docs/dem-gradients.md). ``horizon=None``: never
+    restarted, the plain truncated window's derivative, which grows like exp(t / 3.9 ms) on
+    the tiny dig (chaos) and is meaningless past a few hundred steps.
     """
-    stretch = rig.seg if stretch_steps is None else stretch_steps
-    for name, v in (("n_steps", n_steps), ("stretch_steps", stretch)):
+    if horizon is not None and stretch_steps is not None:
+        raise InputError("stretch_steps is the stretch of a window without restarts: give it "
+                         "with horizon=None (with a horizon the stretches are the horizon)",
+                         parameter="stretch_steps")
+    restart = horizon is not None
+    stretch = horizon if restart else (rig.seg if stretch_steps is None else stretch_steps)
+    name = "horizon" if restart else "stretch_steps"
+    for name, v in (("n_steps", n_steps), (name, stretch)):
         if not (isinstance(v, int) and v >= 1):
             raise InputError(f"{name} = {v!r} must be an integer >= 1", parameter=name)
     names = None if names is None else tuple(names)
