@@ -177,7 +177,7 @@ def _stretch(state, tangent, params, cfg, walls, names, values, n_steps):
         return torque, None, None, aux
 
     def along(t_fl, t_x):
-        return jax.jvp(lambda a, b: run(a, b), (fl, values), (t_fl, t_x), has_aux=True)
+        return jax.jvp(run, (fl, values), (t_fl, t_x), has_aux=True)
 
     eye = jnp.eye(len(names), dtype=values.dtype)
     (_, torque), (t_final, t_torque), aux = jax.vmap(along, out_axes=(None, 0, None))(
