@@ -273,12 +273,8 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
 
         (torque, t_torque, t_final, aux), _ = rig.lists.stretch(
             rig.walls, state.particles.pos, th0, th1, run)
-        final, overflow, _, bad = aux
-        if bool(overflow):
-            raise RuntimeError(f"the pair list overflowed in stretch {k} of the window: start "
-                               "from a state whose list has room")
-        if int(bad) != OK:
-            raise RuntimeError(f"the window diverged at step {int(bad)} (stretch {k})")
+        final = aux[0]
+        TorqueWindow._checked(aux[1:])  # the redo above leaves no particle unlisted
         torques.append(np.asarray(torque))
         if names is not None:
             d_torques.append(np.asarray(t_torque).T)
