@@ -31,6 +31,7 @@ from jaxregolith.errors import InputError
 
 __all__ = [
     "DEMDivergenceError",
+    "grow_lists",
     "SlotOverflowError",
     "SimulationResult",
     "simulate",
@@ -70,6 +71,34 @@ class SimulationResult(NamedTuple):
     state: DEMState
     outputs: StepOutput
     reallocations: int
+
+
+def grow_lists(state: DEMState, new: DEMState, config: DEMConfig, walls=(),
+               growth: float = 1.25) -> DEMState:
+    """``state`` with its pair, cell and wall lists reallocated to hold what the run from it to
+    ``new`` (which overflowed) needed, x ``growth``; the contact histories carried over. The
+    run is then redone from the returned state (:func:`simulate` does so for every chunk)."""
+    wneed = [int(x) for x in new.pairs.wall_needed]
+    # to the rung of the ladder that holds need x growth: a list that keeps growing
+    # (a settling pour) recompiles the step for a few rungs, not for every need
+    cap = max(state.pairs.capacity,
+              ladder_capacity(int(new.pairs.needed), growth, 16))
+    ccap = max(state.pairs.cell_capacity,
+               int(math.ceil(int(new.pairs.cell_needed) * growth)))
+    wcap = tuple(max(c, ladder_capacity(w, growth, 32)) if c else 0
+                 for c, w in zip(state.pairs.wall_capacity, wneed))
+    wargs = _wall_args(config, walls, state.particles,
+                       t=float(state.step) * config.dt, wall_capacity=wcap)
+    if not any(wcap):
+        wargs = {}
+    # the blocks are chosen again for the grown capacity (a bed poured from a
+    # sparse lattice started with a list of one block, and kept it)
+    pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
+                               config.box, config.list_cutoff, old=state.pairs,
+                               capacity=cap, cell_capacity=ccap,
+                               blocks=config.pair_blocks or "auto",
+                               devices=config.devices, **wargs)
+    return replace(state, pairs=pairs)
 
 
 def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_steps: int = 1,
@@ -119,26 +148,7 @@ def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_
                         f"cell, {wneed} on the wall lists)"
                     )
                 reallocs += 1
-                # to the rung of the ladder that holds need x growth: a list that keeps growing
-                # (a settling pour) recompiles the step for a few rungs, not for every need
-                cap = max(state.pairs.capacity,
-                          ladder_capacity(int(new.pairs.needed), growth, 16))
-                ccap = max(state.pairs.cell_capacity,
-                           int(math.ceil(int(new.pairs.cell_needed) * growth)))
-                wcap = tuple(max(c, ladder_capacity(w, growth, 32)) if c else 0
-                             for c, w in zip(state.pairs.wall_capacity, wneed))
-                wargs = _wall_args(config, walls, state.particles,
-                                   t=float(state.step) * config.dt, wall_capacity=wcap)
-                if not any(wcap):
-                    wargs = {}
-                # the blocks are chosen again for the grown capacity (a bed poured from a
-                # sparse lattice started with a list of one block, and kept it)
-                pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
-                                           config.box, config.list_cutoff, old=state.pairs,
-                                           capacity=cap, cell_capacity=ccap,
-                                           blocks=config.pair_blocks or "auto",
-                                           devices=config.devices, **wargs)
-                state = replace(state, pairs=pairs)
+                state = grow_lists(state, new, config, walls, growth)
                 continue  # redo this chunk from its start state
             _check_slot_overflow(new, walls)
             bad = int(new.bad_step)
