@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxregolith.dem.driver import grow_lists
 from jaxregolith.dem.integrate import rollout
 from jaxregolith.dem.state import OK
 from jaxregolith.errors import InputError
@@ -212,6 +213,9 @@ class TorqueSensitivity:
         return float(self.torque[:n_steps].mean()), g
 
 
+#: A stretch whose lists overflowed is redone with grown lists at most this often.
+MAX_REALLOCATIONS = 20
+
 #: The default estimator's truncation horizon [steps]: the tangent restarts this often
 #: (chosen from benchmarks/dem_gradient_quality.py's curves, docs/dem-gradients.md).
 HORIZON_STEPS = 100
@@ -231,7 +235,8 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
     dig. The derivative is forward mode (one tangent per parameter, carried across the
     stretches): it costs about 1 + P forward runs and no stored states, and gives every
     window's gradient from this start (:meth:`TorqueSensitivity.window`). A stretch whose pair
-    list overflowed or which diverged raises.
+    list overflowed is redone with grown lists where the tangent is zero (at the start, and
+    at every restart); elsewhere (a window without restarts) it raises, as one that diverged.
 
     ``horizon`` (the default estimator, :data:`HORIZON_STEPS`): the tangent is set to zero
     every ``horizon`` steps, so each step's derivative holds only the dependence on the
@@ -257,22 +262,31 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
     dtype = state.particles.pos.dtype
     x = jnp.zeros(0, dtype) if names is None else jnp.stack(
         [jnp.asarray(getattr(params.pp, n), dtype) for n in names])
-    tangent = (None if names is None else
-               [jnp.zeros((len(names),) + f.shape, f.dtype) for f in _floats(state)[0]])
+    def zero(state):  # no dependence on the parameters through the state (yet)
+        return (None if names is None else
+                [jnp.zeros((len(names),) + f.shape, f.dtype) for f in _floats(state)[0]])
+
+    tangent = zero(state)
     torques, d_torques, done, k = [], [], 0, 0
     while done < n_steps:
         n = min(stretch, n_steps - done)
-        if restart and names is not None:
-            tangent = [jnp.zeros_like(t) for t in tangent]
+        if restart:
+            tangent = zero(state)
         th0 = rig.theta(sample) + rig.scene.angular_speed * done * rig.dt
         th1 = th0 + rig.scene.angular_speed * n * rig.dt
+        for _ in range(MAX_REALLOCATIONS + 1):
+            def run(w, state=state, tangent=tangent, n=n):
+                out = _stretch_jit(state, tangent, params, rig.cfg, w, names or (), x, n)
+                return out, out[3][2]
 
-        def run(w, state=state, tangent=tangent, n=n):
-            out = _stretch_jit(state, tangent, params, rig.cfg, w, names or (), x, n)
-            return out, out[3][2]
-
-        (torque, t_torque, t_final, aux), _ = rig.lists.stretch(
-            rig.walls, state.particles.pos, th0, th1, run)
+            (torque, t_torque, t_final, aux), w = rig.lists.stretch(
+                rig.walls, state.particles.pos, th0, th1, run)
+            if not (bool(aux[1]) and (restart or k == 0)):
+                break
+            # the pair or wall list overflowed where the tangent is zero (a restart, the
+            # start): the lists are grown, as the sweep grows them, and the stretch redone
+            state = grow_lists(state, aux[0], rig.cfg, w)
+            tangent = zero(state)
         final = aux[0]
         TorqueWindow._checked(aux[1:])  # the redo above leaves no particle unlisted
         torques.append(np.asarray(torque))
