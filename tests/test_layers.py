@@ -6,7 +6,9 @@
   ``sweep``, ``io``, ``plot`` or ``cli`` (the engines know nothing of workflows, files, plots or
   the command line);
 * nothing outside ``cli/`` imports ``cli``;
-* ``dem`` and ``excavation`` do not import each other (two engines side by side).
+* ``dem`` and ``excavation`` do not import each other (two engines side by side);
+* ``scenes`` does not import ``calibrate`` (the DEM calibrator, ``calibrate/dem_torque.py``,
+  runs scenes: it sits above them).
 Imports are read with ``ast`` from the source files (module level and function level alike), so
 a function-local import counts too.
 """
@@ -61,6 +63,8 @@ def violations():
                 bad.append(where + " (only the command line may import cli)")
             if {src, tgt} == {"dem", "excavation"}:
                 bad.append(where + " (the two engines are independent)")
+            if src == "scenes" and tgt == "calibrate":
+                bad.append(where + " (the DEM calibrator is built on scenes, not below them)")
     return bad
 
 
@@ -74,9 +78,11 @@ def test_the_checker_sees_an_upward_import(tmp_path, monkeypatch):
     (fake / "dem").mkdir(parents=True)
     (fake / "scenes").mkdir()
     (fake / "dem" / "x.py").write_text("def f():\n    from jaxregolith.scenes import shovel\n")
-    (fake / "scenes" / "y.py").write_text("from ..cli import main\nfrom jaxregolith import dem\n")
+    (fake / "scenes" / "y.py").write_text("from ..cli import main\nfrom jaxregolith import dem\n"
+                                          "from jaxregolith.calibrate import dem_torque\n")
     monkeypatch.setitem(globals(), "ROOT", fake)
     found = violations()
     assert any("dem/x.py:2 imports jaxregolith.scenes" in v for v in found), found
     assert any("scenes/y.py:1 imports jaxregolith.cli" in v for v in found), found
-    assert len(found) == 2, found
+    assert any("scenes/y.py:3 imports jaxregolith.calibrate" in v for v in found)
+    assert len(found) == 3, found

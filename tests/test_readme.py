@@ -118,6 +118,12 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(scene_run, "write_repose_outputs", lambda *a, **k: {
         "angle_of_repose_deg": 0.0, "stood": False, "heap_height_m": 0.0, "heap_radius_m": 0.0,
         "particles": 0, "steps": 0, "wall_s": 0.0})
+    import jaxregolith.calibrate.dem_torque_files as calibrate_files
+
+    monkeypatch.setattr(calibrate_files, "calibrate_to_curve", lambda **k: recorder(**k) and {
+        "fitted": {"surface_energy": 1.0}, "std_errors": None, "stop_reason": "recorded",
+        "target": {"peak_torque_Nm": 1.0},
+        "achieved": {"peak_torque_Nm": 1.0, "peak_torque_Nm_std": 0.0, "rms_gap_Nm": 0.0}})
     from jaxregolith.dem.validate import Case
 
     def recorded_case(name):

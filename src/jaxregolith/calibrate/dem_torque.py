@@ -61,6 +61,9 @@ __all__ = ["FIT_NAMES", "DEFAULT_FIT", "Curve", "Evaluation", "evaluate", "Torqu
 
 #: The parameters a torque curve can be fitted in (particle--particle, all positive).
 FIT_NAMES = ("surface_energy", "static_friction", "rolling_friction")
+#: Each fitted name's key in a materials file's particle--particle contact.
+MATERIAL_KEYS = {"surface_energy": "surface_energy_J_m2", "static_friction": "static_friction",
+                 "rolling_friction": "rolling_friction"}
 #: What is fitted by default: the torque curve of one soil identifies the cohesion best.
 DEFAULT_FIT = ("surface_energy",)
 #: The secant correction of the Jacobian's length is kept within these bounds.
@@ -445,9 +448,8 @@ def pour_rigs(scene, seeds, cache_dir=None, dtype=jnp.float64) -> list[Rig]:
 def fitted_materials(materials, fit: TorqueFit):
     """``materials`` with the fitted particle--particle values (only those: the fit varied the
     particle--particle contact, not the particle--wall one)."""
-    key = {"surface_energy": "surface_energy_J_m2", "static_friction": "static_friction",
-           "rolling_friction": "rolling_friction"}
-    pp = replace(materials.particle_particle, **{key[n]: v for n, v in fit.x.items()})
+    pp = replace(materials.particle_particle,
+                 **{MATERIAL_KEYS[n]: v for n, v in fit.x.items()})
     return replace(materials, particle_particle=pp)
 
 

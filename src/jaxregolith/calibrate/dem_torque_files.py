@@ -7,16 +7,18 @@ from __future__ import annotations
 import csv
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 
 from jaxregolith import __version__
+from jaxregolith.calibrate import dem_torque as dt
 from jaxregolith.calibrate.dem_torque import Evaluation, TorqueFit, fitted_materials
 from jaxregolith.io.materials import write_materials
 from jaxregolith.scenes.workflow import git_commit, json_default
 
-__all__ = ["curve_stats", "write_calibration_outputs"]
+__all__ = ["curve_stats", "write_calibration_outputs", "calibrate_to_curve"]
 
 
 def curve_stats(ev: Evaluation) -> dict:
@@ -35,6 +37,24 @@ def _gap(ev: Evaluation, target: np.ndarray) -> dict:
     per = np.sqrt(np.mean((ev.torque - target) ** 2, axis=1))
     return {"rms_gap_Nm": float(np.sqrt(np.mean((ev.mean - target) ** 2))),
             "rms_gap_per_pour_Nm": per.tolist()}
+
+
+def calibrate_to_curve(*, scene, curve: dt.Curve, names, seeds, validation_seeds, out,
+                       max_iterations: int, command: str, progress=None) -> dict:
+    """The whole calibration a command runs: pour ``seeds`` (cached in ``out/beds``), fit
+    (state and history in ``out``: run again to resume), dig fresh pours
+    ``validation_seeds`` with the calibrated materials, write the files; the summary."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rigs = dt.pour_rigs(scene, seeds, out / "beds")
+    x0 = [getattr(scene.materials.particle_particle, dt.MATERIAL_KEYS[n]) for n in names]
+    fit = dt.fit_torque_curve(rigs, curve, x0, names, max_iterations=max_iterations, work=out,
+                              progress=progress)
+    validation = dt.validate_fit(scene, fit, validation_seeds, out / "beds")
+    return write_calibration_outputs(out, fit, validation, scene=scene, curve_path=curve.source,
+                                     seeds=seeds, validation_seeds=validation_seeds,
+                                     command=command, wall_s=time.perf_counter() - t0)
 
 
 def write_calibration_outputs(out: Path, fit: TorqueFit, validation: Evaluation, *, scene,

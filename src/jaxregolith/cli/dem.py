@@ -5,6 +5,7 @@
 * ``jaxregolith dem excavate`` and ``jaxregolith dem study``: :mod:`.dem_excavate`.
 * ``jaxregolith dem materials``: :mod:`.dem_materials`.
 * ``jaxregolith dem shear``, ``dem penetrate``, ``dem repose``: :mod:`.dem_lab`.
+* ``jaxregolith dem calibrate``: :mod:`.dem_calibrate`.
 * ``jaxregolith dem run SCENE.toml``: :mod:`.dem_run` (a scene file; ``--write-scene`` on the
   commands above writes one).
 """
@@ -14,7 +15,8 @@ from __future__ import annotations
 import json
 import time
 
-from jaxregolith.cli import dem_excavate, dem_export, dem_lab, dem_materials, dem_run
+from jaxregolith.cli import (dem_calibrate, dem_excavate, dem_export, dem_lab, dem_materials,
+                             dem_run)
 from jaxregolith.cli._common import check_output_file
 from jaxregolith.dem import validate as v
 from jaxregolith.errors import InputError
@@ -67,6 +69,7 @@ def register(subparsers) -> None:
     dem_lab.register(dem_sub)
     dem_run.register(dem_sub)
     dem_export.register(dem_sub)
+    dem_calibrate.register(dem_sub)
 
 
 def _runners():
