@@ -196,13 +196,37 @@ def _d_max(entry_angle) -> float:
     return float(kinematics.max_depth(entry_angle, paper_dimensions().radius))
 
 
+def scoop_reach_x(entry_angle: float, r_max: float) -> float:
+    """How far from the pivot along x [m] the scoop can touch a particle of the bed (radius up
+    to ``r_max``) in a sweep entering at ``entry_angle`` [rad].
+
+    Not the tip's reach R sin(alpha): the cutting plate lies on the tip's own circle and trails
+    it, so behind the tip it runs just above the surface -- within reach of every particle that
+    stands up to a diameter above the mean surface -- out to where the circle has risen 2 r_max
+    above it, cos(phi) = cos(alpha) - 2 r_max / R. At the tiny scale's 10 deg entry that is 60 mm,
+    against the tip's 36 mm; a bed shorter than twice it let the plate see a particle's other
+    periodic image when the particle crossed the box's end (a 16 m/s kick, measured)."""
+    tool = paper_dimensions()
+    c = max(math.cos(entry_angle) - 2.0 * r_max / tool.radius, 0.0)
+    return tool.radius * math.sin(math.acos(min(c, 1.0))) + r_max
+
+
+def _radius_max(radius_mean: float) -> float:
+    """The largest particle radius [m] of a bed of ``radius_mean`` (the bed's own rule)."""
+    return _bed.BedSpec(length=1.0, width=1.0, height=1.0, radius_mean=radius_mean,
+                        bulk_density=1000.0).radius_max
+
+
 def _bed_size(entry_angle, d_mean):
-    """The CPU scale's bed: no larger than the shovel needs (module docstring), capped at the
+    """The CPU scale's bed: no larger than the shovel needs (module docstring): the sweep and
+    margins, and at least twice the scoop's reach (:func:`scoop_reach_x`); capped at the
     paper's bed."""
     tool = paper_dimensions()
     d_max = _d_max(entry_angle)
     m = max(d_max, 4.0 * d_mean)
-    length = min(2.0 * tool.radius * math.sin(entry_angle) + 2.0 * m, PAPER_BED[0])
+    reach = scoop_reach_x(entry_angle, _radius_max(0.5 * d_mean))
+    length = min(max(2.0 * tool.radius * math.sin(entry_angle) + 2.0 * m, 2.0 * reach + d_mean),
+                 PAPER_BED[0])
     return length, min(tool.width + 2.0 * m, PAPER_BED[1]), min(d_max + m, PAPER_BED[2])
 
 
@@ -237,7 +261,8 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
     else:  # tiny: a test bed (thin layers, fast shovel)
         d = 2 * r_mean
         tool = paper_dimensions()
-        length = 2 * tool.radius * math.sin(alpha_bed) + 4 * d
+        length = max(2 * tool.radius * math.sin(alpha_bed) + 4 * d,
+                     2 * scoop_reach_x(alpha_bed, _radius_max(r_mean)) + d)
         width, height = tool.width + 4 * d, _d_max(alpha_bed) + 3 * d
         kw.update({"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
                    "wall_list_margin_d": None})  # the lists would hold most particles
@@ -268,12 +293,15 @@ def _table6_particle_density(bulk_density: float) -> float:
 def _check_fits(scene: ExcavationScene) -> None:
     """The scoop must stay clear of the periodic images (minimum image about the pivot)."""
     tool = paper_dimensions()
-    reach_x = tool.radius * math.sin(scene.entry_angle) + 2 * scene.bed.radius_max
+    reach_x = scoop_reach_x(scene.entry_angle, scene.bed.radius_max)
     if reach_x > 0.5 * scene.bed.length:
         raise InputError(
             f"bed length = {scene.bed.length:g} m is too short for entry angle "
-            f"{math.degrees(scene.entry_angle):g} deg: the tip's reach in the soil, "
-            f"+-{reach_x:.4g} m about the pivot, must fit in half the periodic length")
+            f"{math.degrees(scene.entry_angle):g} deg: the scoop reaches particles "
+            f"+-{reach_x:.4g} m about the pivot (its cutting plate trails the tip just above "
+            "the surface), which must fit in half the periodic length",
+            parameter="bed_length", value=scene.bed.length,
+            valid_range=f">= {2 * reach_x:.4g} m")
     if 0.5 * tool.width + 2 * scene.bed.radius_max > 0.5 * scene.bed.width:
         raise InputError(f"bed width = {scene.bed.width:g} m must exceed the tool width "
                          f"{tool.width:g} m plus two particle diameters on each side")
