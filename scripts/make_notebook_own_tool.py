@@ -52,13 +52,13 @@ print("quick mode" if QUICK else "full run", "; work folder", work)"""),
 
 The bed: the tiny scale's settled bed at 1524 kg/m³ (Table 6's medium DEM bed), sized for an
 entry angle of 10°. The tool: written in millimetres at the pose it starts from, rotated back
-5° beyond the angle at which the paper's scoop enters the soil, so that it starts in the air."""),
+10° beyond the angle at which the paper's scoop enters the soil, so that it starts in the air."""),
     ("code", """scene = ex.make_scene(10.0, 1524.0, "earth", "tiny")
 bed = prepare_bed(scene, cache_dir=work / "beds")
 shovel = sh.paper_shovel(scene.entry_angle, surface_z=bed.surface_z,
                          pivot_xy=(0.5 * bed.length, 0.5 * bed.width),
                          angular_speed=scene.angular_speed, push_height=scene.push_height)
-start = -scene.entry_angle - math.radians(5.0)   # the file's pose [rad]
+start = -scene.entry_angle - math.radians(10.0)  # the file's pose [rad]
 v_m, faces = shovel_triangles(shovel, theta=start)
 TOOL_FILE = work / "my_scoop_mm.stl"
 write_mesh(TOOL_FILE, 1e3 * v_m, faces)          # as a CAD program would: millimetres
@@ -70,12 +70,12 @@ print(f"{bed.n} spheres, bed {1e3 * bed.length:.0f} x {1e3 * bed.width:.0f} mm, 
     ("markdown", """## The motion and the dig
 
 A rotation about the pivot (axis −y: the scoop's tip moves in +x, down into the soil and up
-again) at the tiny scale's 60°/s, from the file's pose through 25° after the bed has relaxed for the scene's relaxation time (the paper's scoop enters at
+again) at the tiny scale's 60°/s, from the file's pose through 30° after the bed has relaxed for the scene's relaxation time (the paper's scoop enters at
 −10° and leaves at +10°). `dig_with_mesh` simulates every sphere (no culling: it does not know
 your tool's shape beyond its triangles) and averages the tool's force and torque over each
 interval."""),
     ("code", """omega = scene.angular_speed                       # rad/s
-sweep_deg = 2.0 if QUICK else 25.0
+sweep_deg = 2.0 if QUICK else 30.0
 axis = (0.0, -1.0, 0.0)
 # the tool waits while the bed relaxes under the scene's gravity and density (as the analytic
 # dig's scene does before the scoop moves), then turns

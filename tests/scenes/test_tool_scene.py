@@ -19,10 +19,10 @@ bulk_density_kg_m3 = 1524
 [tool]
 file = "plate_mm.stl"
 scale = 0.001
-offset_m = [0.045, 0.03, 0.008]
+offset_m = [0.045, 0.03, 0.016]
 [motion]
 velocity_m_s = [0.0, 0.0, -0.25]
-duration_s = 0.05
+duration_s = 0.08
 [output]
 samples = 3
 """
@@ -48,7 +48,7 @@ def test_a_tool_scene_reads_its_mesh_beside_it_and_writes_back_the_same(tmp_path
 @pytest.mark.parametrize("edit, needle", [
     (("plate_mm.stl", "none.stl"), "none.stl' does not exist"),
     (("scale = 0.001", "scale = -1.0"), "tool.scale = -1 is outside the valid range"),
-    (("duration_s = 0.05", "wait_s = 0.1"), "missing key motion.duration_s"),
+    (("duration_s = 0.08", "wait_s = 0.1"), "missing key motion.duration_s"),
     (("samples = 3", "samples = 0"), "output.samples = 0 is not allowed"),
     (("velocity_m_s = [0.0, 0.0, -0.25]", "velocity_m_s = [0.0, -0.25]"), "velocity_m_s"),
 ])
@@ -60,7 +60,8 @@ def test_bad_tool_scenes_name_the_key(edit, needle, tmp_path):
 
 
 def test_a_plate_pushed_into_the_bed_is_pushed_back(tmp_path, tiny_bed_cache):
-    """The plate starts 8 mm above the mean surface and moves down 12.5 mm: the soil pushes
+    """The plate starts 16 mm above the mean surface (the bed's highest sphere near it tops it
+    by 13 mm) and moves down 20 mm: the soil pushes
     it up, harder as it goes deeper; the files a user reads are there."""
     _plate(tmp_path)
     (tmp_path / "s.toml").write_text(SCENE)
