@@ -151,3 +151,38 @@ def test_digging_angle_reading():
 def test_validation_messages():
     with pytest.raises(ValueError, match="entry_angle"):
         sh.paper_shovel(math.radians(85.0))
+
+
+def test_the_scoops_reach_is_where_its_cutting_plate_meets_the_beds_top():
+    """scoop_reach_x against the plate itself: the farthest x from the pivot at which the
+    cutting plate (the tip's circle over the arc l behind the tip), anywhere in the sweep,
+    comes within 2 r_max of the mean surface -- the reach a periodic bed must hold twice."""
+    from jaxregolith.scenes import excavation as ex
+
+    tool = sh.paper_dimensions()
+    for alpha_deg, r_max in ((10.0, 3e-3), (25.0, 3.6e-3), (35.0, 1.8e-3)):
+        a = math.radians(alpha_deg)
+        phi_plate = tool.length / tool.radius
+        thetas = np.linspace(-a, a, 201)
+        phis = (thetas[:, None] - np.linspace(0.0, phi_plate, 2001)[None, :]).ravel()
+        # height of the plate above the mean surface (the pivot stands R cos(alpha) above it)
+        height = tool.radius * (math.cos(a) - np.cos(phis))
+        near = height <= 2.0 * r_max
+        reach = float(np.max(np.abs(tool.radius * np.sin(phis[near])))) + r_max
+        assert ex.scoop_reach_x(a, r_max) == pytest.approx(reach, rel=2e-3), alpha_deg
+        assert reach > tool.radius * math.sin(a) + 2 * r_max  # beyond the tip's own reach
+
+
+def test_a_bed_shorter_than_twice_the_reach_is_refused():
+    from dataclasses import replace
+
+    from jaxregolith.errors import InputError
+    from jaxregolith.scenes import excavation as ex
+
+    scene = ex.make_scene(10.0, 1524.0, "earth", "tiny")
+    assert scene.bed.length >= 2 * ex.scoop_reach_x(scene.entry_angle, scene.bed.radius_max)
+    short = replace(scene, bed=replace(scene.bed, length=0.0912))  # the tiny bed before
+    with pytest.raises(InputError, match=r"bed length = 0.0912 m is too short.*\+-0.06345 m") \
+            as err:
+        ex._check_fits(short)
+    assert err.value.parameter == "bed_length" and err.value.valid_range == ">= 0.1269 m"
