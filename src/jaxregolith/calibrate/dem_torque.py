@@ -56,8 +56,8 @@ from jaxregolith.scenes.dig import Rig, setup_rig
 from jaxregolith.scenes.dig_gradient import HORIZON_STEPS, torque_along, with_contact
 
 __all__ = ["FIT_NAMES", "DEFAULT_FIT", "Curve", "Evaluation", "evaluate", "TorqueFit",
-           "FitLog", "fit_torque_curve", "fit_curve", "with_seed", "pour_rigs", "fitted_materials",
-           "validate_fit"]
+           "FitLog", "fit_torque_curve", "fit_curve", "with_seed", "pour_rigs", "start_values",
+           "fitted_materials", "validate_fit"]
 
 #: The parameters a torque curve can be fitted in (particle--particle, all positive).
 FIT_NAMES = ("surface_energy", "static_friction", "rolling_friction")
@@ -134,8 +134,7 @@ def _check_names(names) -> tuple:
 
 def dig_rotation_deg(rig: Rig) -> np.ndarray:
     """The rotation [deg] at the middle of each of the sweep's sample intervals."""
-    k = np.arange(rig.n_samples)
-    return np.degrees(rig.theta(0) + rig.scene.angular_speed * (k + 0.5) * rig.seg * rig.dt)
+    return np.degrees(rig.theta_mid(rig.n_samples))
 
 
 def fit_angles(rigs, curve: Curve) -> np.ndarray:
@@ -189,10 +188,8 @@ def evaluate(rigs, names, x, angles_deg, *, gradient: bool = True,
 
 
 def _noise(ev: Evaluation):
-    """(pooled variance of one pour's curve, per-angle variances [m], lag-one correlation)."""
-    if ev.torque.shape[0] < 2:
-        raise InputError("replicates = 1: the fit's noise and uncertainty need the spread of "
-                         "at least two pours", parameter="replicates")
+    """(pooled variance of one pour's curve, per-angle variances [m], lag-one correlation);
+    two or more pours (:func:`fit_curve` checks)."""
     dev = ev.torque - ev.mean
     var_j = np.var(ev.torque, axis=0, ddof=1)
     pooled = float(np.mean(var_j))
@@ -443,6 +440,11 @@ def pour_rigs(scene, seeds, cache_dir=None, dtype=jnp.float64) -> list[Rig]:
     """One rig per seed: the scene's bed poured from each (cached in ``cache_dir``)."""
     return [setup_rig(s, prepare_bed(s, cache_dir=cache_dir), dtype)
             for s in (with_seed(scene, k) for k in seeds)]
+
+
+def start_values(materials, names) -> list[float]:
+    """The values of ``names`` in ``materials``' particle--particle contact (a fit's start)."""
+    return [float(getattr(materials.particle_particle, MATERIAL_KEYS[n])) for n in names]
 
 
 def fitted_materials(materials, fit: TorqueFit):

@@ -48,7 +48,7 @@ def calibrate_to_curve(*, scene, curve: dt.Curve, names, seeds, validation_seeds
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rigs = dt.pour_rigs(scene, seeds, out / "beds")
-    x0 = [getattr(scene.materials.particle_particle, dt.MATERIAL_KEYS[n]) for n in names]
+    x0 = dt.start_values(scene.materials, names)
     fit = dt.fit_torque_curve(rigs, curve, x0, names, max_iterations=max_iterations, work=out,
                               progress=progress)
     validation = dt.validate_fit(scene, fit, validation_seeds, out / "beds")

@@ -106,7 +106,7 @@ def _calibrate(args) -> int:
     if inside.sum() < 2:
         raise CLIError(f"--curve {args.curve}: fewer than two of its points lie in the dig's "
                        f"-{alpha:g} to {alpha:g} deg; give --entry-angle of the curve's test")
-    x0 = [getattr(scene.materials.particle_particle, dt.MATERIAL_KEYS[n]) for n in names]
+    x0 = dt.start_values(scene.materials, names)
     if any(v <= 0 for v in x0):
         raise CLIError(f"--fit {args.fit}: the start values {x0} must be positive (the fit "
                        "works in their logarithm); set them with --materials or the options")

@@ -142,6 +142,12 @@ class Rig:
         """Rotation [rad] after ``samples`` whole intervals from entry."""
         return -self.scene.entry_angle + self.scene.angular_speed * samples * self.seg * self.dt
 
+    def theta_mid(self, samples: int) -> np.ndarray:
+        """Rotation [rad] at the middle of each of the first ``samples`` intervals (where the
+        sweep reports its interval means)."""
+        t_mid = (np.arange(samples) + 0.5) * self.seg * self.dt
+        return -self.scene.entry_angle + self.scene.angular_speed * t_mid
+
     def whole(self, state) -> np.ndarray:
         """[N, 3] positions of the whole bed: the simulated particles' from ``state``."""
         out = np.array(self.bed.pos)
@@ -330,9 +336,7 @@ def _loop(rig: Rig, prog: _Progress, save, *, progress, on_sample, snapshot,
 def _measure_sweep(rig: Rig, prog: _Progress, total_s: float) -> SweepResult:
     scene, bed, shovel, dtype = rig.scene, rig.bed, rig.shovel, rig.dtype
     tool = _sh.paper_dimensions()
-    k = np.arange(prog.done)
-    t_mid = (k + 0.5) * rig.seg * rig.dt
-    theta_mid = -scene.entry_angle + scene.angular_speed * t_mid
+    theta_mid = rig.theta_mid(prog.done)
     final = rig.whole(prog.state)
     theta_end = rig.theta(prog.done)
     rho_p = bed.particle_density
