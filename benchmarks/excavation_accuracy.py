@@ -12,6 +12,8 @@ Knobs (``--knob NAME=V1,V2,...``, repeatable; the reference value is always run)
   dt      the time step as a fraction of the Rayleigh time (cpu default 0.3; engine limit 0.4)
   shear   the particles' shear modulus divisor against Table 5 (cpu default 4)
   margin  the culling margin in mean diameters (default 5)
+  approach  how many times faster than the dig the parked scoop turns to the entry angle
+          (default 1, the ground test's single speed)
 
 Metrics: peak torque, work, sampled mass, the mean torque over the first 5 degrees after
 entry, and the cost (stepping wall time per run, particle-steps). All (setting, replicate) runs
@@ -35,7 +37,7 @@ from dataclasses import replace
 from pathlib import Path
 
 METRICS = ("peak_torque_Nm", "work_J", "sampled_mass_kg", "first_5deg_torque_Nm")
-KNOBS = ("speed", "dt", "shear", "margin")
+KNOBS = ("speed", "dt", "shear", "margin", "approach")
 
 
 def _pour(scene_kwargs, cache):
@@ -80,6 +82,8 @@ def _case(args, knob, value, gravity, materials_of):
         kw["dt_fraction"] = value
     elif knob == "margin":
         kw["cull_margin_d"] = value
+    elif knob == "approach":
+        kw["approach_speedup"] = value
     kw["materials"] = materials_of(value if knob == "shear" else sc.shear_divisor)
     return ExcavationCase(**kw)
 

@@ -135,20 +135,20 @@ def test_the_dig_gives_the_sweeps_curve_and_its_derivative(tiny_scene, tiny_bed_
     rig = dt.pour_rigs(tiny_scene, [0], tiny_bed_cache)[0]
     rot = dt.dig_rotation_deg(rig)
     np.testing.assert_allclose(rot, tiny_culled.rotation_deg, rtol=1e-12)
-    angles = rot[3:5]  # the first samples with soil on the scoop
+    angles = rot[0:2]  # soil is on the scoop from entry
     ev = dt.evaluate([rig], NAMES, [tiny_scene.surface_energy], angles)
     assert ev.torque.shape == (1, 2) and ev.jac.shape == (1, 2, 1)
     # the same steps and laws; the two runs grow their pair lists at different steps
     # (stretches of 100 steps here, of one sample there), so the order of the force sums and
-    # their last bits differ from then on (measured: 1e-8 to 1e-7 relative over these two
-    # samples), and the dig's chaos (an e-fold per ~70 steps, docs/dem-gradients.md) lifts
-    # that to 2e-3 by the next one: equal to the sweep before that growth
-    np.testing.assert_allclose(ev.torque[0], tiny_culled.torque_Nm[3:5], rtol=1e-5)
+    # their last bits differ from then on, and the dig's chaos (an e-fold per ~70 steps,
+    # docs/dem-gradients.md) lifts that to 3e-5 relative by the fifth sample (measured): equal
+    # to the sweep before that growth
+    np.testing.assert_allclose(ev.torque[0], tiny_culled.torque_Nm[0:2], rtol=1e-5)
     assert np.all(np.isfinite(ev.jac))
     loaded = ev.torque[0] > 0.01  # the scoop carries soil (a light touch may go either way)
     assert loaded.any() and np.all(ev.jac[0, loaded, 0] > 0)
     # dug to the first sample at or past the last angle, not further
-    assert ev.particle_steps == rig.idx.size * (rig.n_relax + rig.n_approach + 5 * rig.seg) * 2
+    assert ev.particle_steps == rig.idx.size * (rig.n_relax + rig.n_approach + 2 * rig.seg) * 2
 
 
 def test_bad_inputs_are_named(tiny_scene, tiny_bed_cache):

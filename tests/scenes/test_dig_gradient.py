@@ -23,14 +23,19 @@ pytestmark = pytest.mark.xdist_group("dig-gradient")
 #: smooth at the finite differences' step (rolling friction's cap makes the torque kinked at
 #: relative changes of 1e-4 over 20 steps: measured, docs/dem-gradients.md).
 STEPS = 4
+#: The window opens this many sample intervals (degrees) after entry: soil is on the scoop
+#: (0.12 N m) and every derivative is large enough for central differences to resolve (four
+#: intervals in, behind the scoop's approach at the dig speed, d torque / d mu was 5e-6 of the
+#: torque per unit: its differences met rounding at 6e-4, measured).
+SAMPLE = 2
 
 
 @pytest.fixture(scope="module")
 def window(tiny_scene, tiny_bed_cache):
     scene = replace(tiny_scene, wall_list_margin_d=2.0)
     rig = setup_rig(scene, prepare_bed(scene, cache_dir=tiny_bed_cache), jnp.float64)
-    state = dg.advance(rig, None, rig.params, 4)   # the scoop 4 degrees in: soil on it
-    return dg.TorqueWindow(rig, state, rig.params, 4, STEPS)
+    state = dg.advance(rig, None, rig.params, SAMPLE)
+    return dg.TorqueWindow(rig, state, rig.params, SAMPLE, STEPS)
 
 
 def test_reverse_mode_equals_central_differences_of_the_window(window):
@@ -42,11 +47,12 @@ def test_reverse_mode_equals_central_differences_of_the_window(window):
     assert v == pytest.approx(window.value(x0), rel=1e-12)
     assert np.all(np.abs(g) > 0)
     for k in range(3):
-        # a relative step of 1e-5: these derivatives are small against the torque (Gamma's
-        # and mu_r's 0.5 % and 0.1 % of it per unit), so 1e-6 met the rounding of the
-        # window's sum (5e-5 and 4e-5 off) and 1e-7 more so; over 4 steps no contact crosses
-        # mu_r's cap at 1e-5 (over 20 steps one did at 1e-4, docs/dem-gradients.md)
-        h = 1e-5 * float(x0[k])
+        # a relative step of 3e-5: these derivatives are small against the torque (Gamma's,
+        # mu's and mu_r's 0.6 %, 0.01 % and 3 % of it per unit), so smaller steps meet the
+        # rounding of the window's sum (measured, mu: 7e-6 off at 1e-5, 6e-4 at 1e-6), while
+        # from 1e-4 to 3e-5 the differences agree with the gradient to 3e-6 or better: no
+        # contact crosses mu_r's cap (over 20 steps one did at 1e-4, docs/dem-gradients.md)
+        h = 3e-5 * float(x0[k])
         e = np.zeros(3)
         e[k] = h
         fd = (window.value(x0 + e) - window.value(x0 - e)) / (2 * h)
@@ -68,23 +74,23 @@ def test_forward_mode_in_stretches_equals_reverse_mode_of_the_window(window):
     gives the reverse-mode gradient of the one-list window; the value run the same torques."""
     rig, x0 = window.rig, window.x0()
     _, g_rev = window.value_and_grad(x0)
-    sens = dg.torque_along(rig, window.state, window.params, 4, STEPS, window.names,
+    sens = dg.torque_along(rig, window.state, window.params, SAMPLE, STEPS, window.names,
                            horizon=None, stretch_steps=STEPS // 2)
     assert sens.stretches == 2 and sens.d_torque.shape == (STEPS, 3)
     v, g = sens.window(STEPS)
     assert v == pytest.approx(window.value(x0), rel=1e-12)
     np.testing.assert_allclose(g, g_rev, rtol=1e-9)
-    plain = dg.torque_along(rig, window.state, window.params, 4, STEPS, horizon=STEPS // 2)
+    plain = dg.torque_along(rig, window.state, window.params, SAMPLE, STEPS, horizon=STEPS // 2)
     np.testing.assert_array_equal(plain.torque, sens.torque)
     assert plain.d_torque is None and plain.window(1)[1] is None
     # restarted every two steps (the default estimator's form): the second stretch's
     # derivatives are those of a run that starts from the first stretch's end state
-    again = dg.torque_along(rig, window.state, window.params, 4, STEPS, window.names,
+    again = dg.torque_along(rig, window.state, window.params, SAMPLE, STEPS, window.names,
                             horizon=STEPS // 2)
     np.testing.assert_array_equal(again.d_torque[:STEPS // 2], sens.d_torque[:STEPS // 2])
-    first = dg.torque_along(rig, window.state, window.params, 4, STEPS // 2, window.names,
+    first = dg.torque_along(rig, window.state, window.params, SAMPLE, STEPS // 2, window.names,
                             horizon=None, stretch_steps=STEPS // 2)
-    second = dg.torque_along(rig, first.final, window.params, 4, STEPS // 2, window.names,
+    second = dg.torque_along(rig, first.final, window.params, SAMPLE, STEPS // 2, window.names,
                              horizon=None, stretch_steps=STEPS // 2)
     np.testing.assert_allclose(again.d_torque[STEPS // 2:], second.d_torque, rtol=1e-9)
     assert not np.allclose(again.d_torque[STEPS // 2:], sens.d_torque[STEPS // 2:], rtol=1e-3)
@@ -111,11 +117,11 @@ def test_bad_inputs_are_named(window):
     with pytest.raises(InputError, match="one per name"):
         window.value(jnp.ones(2))
     with pytest.raises(InputError, match="stretch_steps = 0"):
-        dg.torque_along(window.rig, window.state, window.params, 4, STEPS, horizon=None,
+        dg.torque_along(window.rig, window.state, window.params, SAMPLE, STEPS, horizon=None,
                         stretch_steps=0)
     with pytest.raises(InputError, match="horizon = -1"):
-        dg.torque_along(window.rig, window.state, window.params, 4, STEPS, horizon=-1)
+        dg.torque_along(window.rig, window.state, window.params, SAMPLE, STEPS, horizon=-1)
     with pytest.raises(InputError, match="with horizon=None"):
-        dg.torque_along(window.rig, window.state, window.params, 4, STEPS, stretch_steps=2)
+        dg.torque_along(window.rig, window.state, window.params, SAMPLE, STEPS, stretch_steps=2)
     with pytest.raises(InputError, match="'cohesion'"):
-        dg.torque_along(window.rig, window.state, window.params, 4, STEPS, names=("cohesion",))
+        dg.torque_along(window.rig, window.state, window.params, SAMPLE, STEPS, names=("cohesion",))

@@ -167,12 +167,14 @@ def test_culling_freezes_only_soil_the_dig_leaves_at_rest(scene, culled, full, b
 def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, culled, tmp_path):
     """The scoop and floor tested only against listed particles (the cpu and paper scales'
     default) give the same torque as testing every particle (the tiny scene's own default:
-    the ``culled`` sweep's first samples), up to round-off that the bed's chaos amplifies
-    (1e-13 in the first sample, 1e-7 by the fourth, measured); a particle missed by a list
-    would change a sample at order one."""
+    the ``culled`` sweep's first sample: the scoop carries soil from entry), up to round-off
+    that the bed's chaos amplifies (an e-fold per ~70 steps: equal to 1e-6 in the first
+    sample, 9e-3 apart in the second, after the 2,100 steps of the scoop's approach through the
+    surface's peaks, measured); a particle missed by a list would change a sample at order
+    one."""
     from dataclasses import replace
 
-    n = 2
+    n = 1
     lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
                       checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
     assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in culled.info

@@ -5,6 +5,7 @@ import math
 import re
 import shutil
 import subprocess
+from dataclasses import replace
 
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from jaxregolith.io.mesh import load_mesh
 from jaxregolith.scenes.bed_cache import prepare_bed
 from jaxregolith.scenes.dig import setup_rig
-from jaxregolith.scenes.liggghts_deck import (DECK, TORQUE, export_excavation,
+from jaxregolith.scenes.liggghts_deck import (DECK, TORQUE, deck_text, export_excavation,
                                               read_liggghts_torque)
 from jaxregolith.scenes.scene_run import ExcavationCase
 from jaxregolith.scenes.shovel_mesh import shovel_triangles
@@ -98,7 +99,11 @@ def test_the_deck_carries_the_materials_step_and_schedule(exported):
     assert runs == [rig.n_relax, rig.n_approach, rig.seg * rig.n_samples]
     periods = [float(x) for x in re.findall(r"period (\S+)", deck)]
     omega = float(rig.shovel.angular_speed)
-    np.testing.assert_allclose(periods, [2 * math.pi / (5 * omega), 2 * math.pi / omega])
+    fast = rig.scene.approach_speedup * omega  # the scene's approach, then the sweep
+    np.testing.assert_allclose(periods, [2 * math.pi / fast, 2 * math.pi / omega])
+    quick = replace(rig, scene=replace(rig.scene, approach_speedup=3.0))  # a faster approach
+    periods = [float(x) for x in re.findall(r"period (\S+)", deck_text(quick))]
+    np.testing.assert_allclose(periods, [2 * math.pi / (3 * omega), 2 * math.pi / omega])
     # the tiny scene has JKR cohesion, which LIGGGHTS 3.8 cannot run: said, not hidden
     assert "cohesion" not in deck and any("JKR" in w for w in info["warnings"])
     assert json.loads((out / "export.json").read_text())["samples"] == rig.n_samples

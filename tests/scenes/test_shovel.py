@@ -186,3 +186,17 @@ def test_a_bed_shorter_than_twice_the_reach_is_refused():
             as err:
         ex._check_fits(short)
     assert err.value.parameter == "bed_length" and err.value.valid_range == ">= 0.1269 m"
+
+
+def test_the_approach_speed_is_checked_and_names_its_own_checkpoints():
+    from jaxregolith.errors import InputError
+    from jaxregolith.scenes import excavation as ex
+
+    scene = ex.make_scene(10.0, 1524.0, "earth", "tiny")
+    assert scene.approach_speedup == 1.0  # the ground test's one speed
+    fast = ex.make_scene(10.0, 1524.0, "earth", "tiny", approach_speedup=5.0)
+    assert fast.key() != scene.key()  # a checkpoint of one is not resumed as the other
+    assert fast.bed_key() == scene.bed_key()  # the same bed
+    with pytest.raises(InputError, match="approach_speedup") as err:
+        ex.make_scene(10.0, 1524.0, "earth", "tiny", approach_speedup=0.5)
+    assert err.value.parameter == "approach_speedup"

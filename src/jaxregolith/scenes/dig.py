@@ -46,7 +46,7 @@ from jaxregolith.scenes import measure as _measure
 from jaxregolith.scenes import shovel as _sh
 from jaxregolith.scenes.bed import Bed
 from jaxregolith.scenes.culling import WallLists, parking_angle, select_particles
-from jaxregolith.scenes.excavation import APPROACH_SPEEDUP, ExcavationScene, scene_params
+from jaxregolith.scenes.excavation import ExcavationScene, scene_params
 from jaxregolith.scenes.shovel_body import ShovelBody
 from jaxregolith.scenes.shovel_mesh import mesh_reach, shovel_mesh_wall
 
@@ -202,12 +202,12 @@ def setup_rig(scene: ExcavationScene, bed: Bed, dtype) -> Rig:
     # the scoop waits at theta_park during the relaxation, then turns; theta = -alpha (entry,
     # the first sample's start) after n_relax + n_approach steps
     n_approach = int(math.ceil((-scene.entry_angle - theta_park)
-                               / (APPROACH_SPEEDUP * scene.angular_speed) / dt))
+                               / (scene.approach_speedup * scene.angular_speed) / dt))
     t_start = (n_relax + n_approach) * dt
     body = ShovelBody(shovel, jnp.asarray(t_start, dtype),
                       jnp.asarray([bed.length, bed.width, 0.0], dtype),
                       theta_park=jnp.asarray(theta_park, dtype),
-                      approach_speedup=jnp.asarray(APPROACH_SPEEDUP, dtype))
+                      approach_speedup=jnp.asarray(scene.approach_speedup, dtype))
     if scene.tool == "mesh":  # the same scoop and schedule, as the engine's mesh wall
         r_max = float(np.max(bed.radius))
         reach = mesh_reach(r_max, cfg.wall_range)

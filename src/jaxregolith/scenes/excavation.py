@@ -78,7 +78,6 @@ __all__ = [
     "DEFAULT_CULL_MARGIN_D",
     "TOOLS",
     "POUR_DT_FRACTION",
-    "APPROACH_SPEEDUP",
     "make_scene",
     "scene_params",
     "scene_report",
@@ -97,9 +96,6 @@ TOOLS = ("analytic", "mesh")
 
 #: Time step of the pour, as a fraction of the Rayleigh time (the sweep's is the scene's).
 POUR_DT_FRACTION = 0.25
-#: The parked scoop swings to the entry angle this many times faster than it digs (it only
-#: grazes surface peaks on the way; the torque is recorded from theta = -alpha on).
-APPROACH_SPEEDUP = 5.0
 
 
 @dataclass(frozen=True)
@@ -131,6 +127,16 @@ class ExcavationScene:
       tool: ``"analytic"`` (the scoop's exact plates, :mod:`.shovel_body`) or ``"mesh"`` (the
         same scoop written as triangles and dug as a mesh tool, :mod:`.shovel_mesh`: the check
         of the engine's mesh walls against the analytic tool).
+      approach_speedup: the parked scoop turns to the entry angle this many times faster
+        than it digs (the torque is recorded from theta = -alpha on). Default 1: the ground
+        test's shovel turns at one speed, and the approach is not in the air -- the scoop
+        parks just clear of the highest surface particle (:func:`.culling.parking_angle`), so
+        the whole approach (3.5 deg at the CPU scale's 25 deg entry, 7 deg at the tiny 10 deg)
+        pushes through the peaks standing above the mean surface. At 5x (the default until
+        2026-12-18) it flung them (tiny scale: 63 mobile particles faster than 0.2 m/s at entry,
+        up to 1.3 m/s; at 1x: 11, 0.24 m/s) and cleared the tip's path: the CPU-scale dig's
+        mean torque over the first 5 deg was 0.60 against 0.87 N m at 1x, its work 0.81 against
+        0.98 J (seed 0's bed, 25 deg, Earth; docs/performance.md). 1x costs 5 % more steps there.
       wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
         scoop and the floor are tested only against the mobile particles within this many mean
         diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
@@ -157,6 +163,7 @@ class ExcavationScene:
     skin_r: float | None = None
     wall_list_margin_d: float | None = 2.0
     pair_blocks: int | None = None
+    approach_speedup: float = 1.0
     tool: str = "analytic"
 
     def key(self) -> str:
@@ -277,6 +284,8 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
                             scale=scale, bed=spec,
                             materials=materials or scale_materials(scale),
                             cull_margin=margin, **kw)
+    check_range("approach_speedup", scene.approach_speedup, 1.0, 20.0,
+                hint="how many times faster than the dig the parked scoop turns to the entry")
     if scene.tool not in TOOLS:
         raise InputError(f"tool = {scene.tool!r} is not one of {', '.join(TOOLS)}",
                          parameter="tool", value=scene.tool, valid_range=", ".join(TOOLS))

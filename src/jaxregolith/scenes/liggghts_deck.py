@@ -6,7 +6,7 @@ density and position), the scoop as an STL (``tool.stl``, metres, at its parking
 deck (``in.liggghts``): Hertz with restitution damping, Mindlin tangential history, the scene's
 rolling law (``cdt`` or ``epsd``), the floor as a ``wall/gran`` plane, the scoop as
 ``mesh/surface/stress`` (its force and its torque about the pivot) moved by ``move/mesh rotate``
-through the same schedule as ours: parked for the relaxation, the fast approach, then the sweep
+through the same schedule as ours: parked for the relaxation, the approach, then the sweep
 at omega, whose torque and force LIGGGHTS averages over the same 1-degree intervals as we do
 (``torque.txt``). :func:`read_liggghts_torque` reads them back as our sweep's curve.
 
@@ -36,7 +36,6 @@ import numpy as np
 
 from jaxregolith.scenes.bed_cache import prepare_bed
 from jaxregolith.scenes.dig import Rig, setup_rig
-from jaxregolith.scenes.excavation import APPROACH_SPEEDUP
 from jaxregolith.scenes.shovel_mesh import N_ARC, shovel_triangles
 
 __all__ = ["export_excavation", "write_liggghts", "deck_text", "read_liggghts_torque", "DECK", "TORQUE"]
@@ -97,7 +96,7 @@ def deck_text(rig: Rig, *, header: str = "") -> str:
     px, py, pz = (float(v) for v in np.asarray(sh.pivot))
     origin = f"origin {px!r} {py!r} {pz!r} axis 0 -1 0"
     omega = float(sh.angular_speed)
-    fast = APPROACH_SPEEDUP * omega
+    fast = scene.approach_speedup * omega
     model = "model hertz tangential history" + (f" rolling_friction {rolling}" if rolling else "")
     lines = [f"# {header}" if header else "",
              "# Written by jaxregolith (scenes/liggghts_deck.py) for LIGGGHTS 3.8: "
@@ -126,7 +125,7 @@ def deck_text(rig: Rig, *, header: str = "") -> str:
         "thermo 1000", "thermo_modify lost ignore norm no",
         f"# relaxation, the scoop parked at {math.degrees(rig.theta_park):.4f} deg",
         f"run {rig.n_relax}",
-        f"# the approach, at {APPROACH_SPEEDUP:g} x omega, to the entry angle",
+        f"# the approach, at {scene.approach_speedup:g} x omega, to the entry angle",
         f"fix turn1 all move/mesh mesh tool rotate {origin} period {2 * math.pi / fast!r}",
         f"run {rig.n_approach}", "unfix turn1",
         "# the sweep at omega: force and torque (about the pivot) on the scoop, averaged over "

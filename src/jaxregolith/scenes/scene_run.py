@@ -74,7 +74,9 @@ class ExcavationCase:
     scale's (:meth:`resolved` fills them in, so that a written file shows them).
     ``materials``: None is Table 5 at the scale. ``checkpoint_every_samples``, ``snapshots``:
     what :func:`~.workflow.run_one` saves. ``tool``: ``"analytic"`` or ``"mesh"`` (the paper's
-    shovel as a triangle mesh, :class:`~.excavation.ExcavationScene`)."""
+    shovel as a triangle mesh, :class:`~.excavation.ExcavationScene`). ``approach_speedup``:
+    how many times faster than the dig the parked scoop turns to the entry angle (1: the
+    ground test's single speed; the benchmarks' knob)."""
 
     entry_angle_deg: float
     bulk_density_kg_m3: float
@@ -90,6 +92,7 @@ class ExcavationCase:
     checkpoint_every_samples: int = 5
     snapshots: bool = True
     tool: str = "analytic"
+    approach_speedup: float = 1.0
 
     def _overrides(self) -> dict:
         """The :class:`~.excavation.ExcavationScene` fields this case sets beyond
@@ -105,6 +108,8 @@ class ExcavationCase:
                         hint="of the smallest particle's Rayleigh time; the engine's "
                              "stability bound")
             out["dt_fraction"] = float(self.dt_fraction)
+        if self.approach_speedup != 1.0:  # make_scene checks its range
+            out["approach_speedup"] = float(self.approach_speedup)
         return out
 
     def scene(self) -> ex.ExcavationScene:
