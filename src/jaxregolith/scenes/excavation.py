@@ -134,9 +134,9 @@ class ExcavationScene:
         the whole approach (3.5 deg at the CPU scale's 25 deg entry, 7 deg at the tiny 10 deg)
         pushes through the peaks standing above the mean surface. At 5x (the default until
         2026-12-18) it flung them (tiny scale: 63 mobile particles faster than 0.2 m/s at entry,
-        up to 1.3 m/s; at 1x: 11, 0.24 m/s) and cleared the tip's path: the CPU-scale dig's
-        mean torque over the first 5 deg was 0.60 against 0.87 N m at 1x, its work 0.81 against
-        0.98 J (seed 0's bed, 25 deg, Earth; docs/performance.md). 1x costs 5 % more steps there.
+        up to 1.3 m/s; at 1x: 11, 0.24 m/s) and cleared the tip's path: the tiny curve's first
+        5 deg fell by 75 % +- 13 %, the CPU scale's peak torque and work by 14 and 11 % +- 5 %
+        (docs/performance.md, "The approach's speed"). 1x costs 5 % more steps at the CPU scale.
       wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
         scoop and the floor are tested only against the mobile particles within this many mean
         diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
