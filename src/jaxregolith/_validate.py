@@ -37,7 +37,10 @@ def check_range(
     """
     if not is_concrete(value):
         return
-    arr = np.asarray(value, dtype=np.float64)
+    # device arrays are fetched first: NumPy turns an exception raised while it converts a
+    # sequence's elements (a Ctrl-C landing in a jax.Array's __float__) into a ValueError,
+    # and the run would crash instead of saving its checkpoint (seen in the resume test)
+    arr = np.asarray(jax.device_get(value), dtype=np.float64)
     conv = to_display or (lambda v: v)
     bad = ~np.isfinite(arr)
     bad |= (arr <= lo) if lo_open else (arr < lo)
