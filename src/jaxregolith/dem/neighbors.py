@@ -1,4 +1,5 @@
-"""O(N) neighbour search: cell list and a compact half pair list with a skin.
+"""O(N) neighbour search: cell list and a compact half pair list with a skin (one piece: the
+build, its block layout and its overflow accounting share one list format).
 
 The pattern is jax-md's (``partition.py``): a non-jitted :func:`allocate` chooses capacities from
 the data, a jitted :func:`rebuild` refills a list of fixed capacity, and overflow is reported,

@@ -1,4 +1,6 @@
-"""The virtual direct shear test (ASTM D3080 split box) of Table 3, built on :mod:`jaxregolith.dem`.
+"""The virtual direct shear test (ASTM D3080 split box) of Table 3, built on :mod:`jaxregolith.dem`
+(one piece: the specimen, its consolidation and its shear are one state machine; its files and
+fit live in :mod:`.shear_files` and :mod:`.mohr_coulomb`).
 
 The test, as a geotechnical laboratory runs it:
 
