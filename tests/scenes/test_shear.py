@@ -235,3 +235,84 @@ def test_a_run_as_a_dask_task_equals_the_run_here(tested, tmp_path, monkeypatch)
         np.testing.assert_array_equal(there.shear_stress_Pa, here.shear_stress_Pa)
         np.testing.assert_array_equal(there.final_pos, here.final_pos)
     assert tasks.peak.cohesion_Pa == result.peak.cohesion_Pa
+
+
+# ---------------------------------------------------------------------------------------------
+# The peak's derivative (scenes/shear_gradient.py): the records are the plain test's, and the
+# forward-mode tangent of a servo interval is the central difference of that interval
+# ---------------------------------------------------------------------------------------------
+
+NAMES = ("surface_energy", "static_friction", "rolling_friction")
+
+
+@pytest.fixture(scope="module")
+def sensitivity(tested):
+    from jaxregolith.scenes import shear_gradient as sg
+
+    out, result, _ = tested
+    sp = shear.prepare_specimen(SPEC, 0, cache_dir=out / "checkpoint")
+    spec = replace(SPEC, travel_fraction=0.01)
+    first = {}
+    runner = sg._Runner(NAMES, 2)
+
+    def advance(state, params, cfg, walls, n, shearing):
+        if shearing and not first:
+            first.update(state=state, params=params, cfg=cfg, walls=tuple(walls), n=n)
+        return runner(state, params, cfg, walls, n, shearing)
+
+    plain = shear.shear_once(spec, sp, 300.0)
+    traced = shear.shear_once(spec, sp, 300.0, advance=advance)
+    return spec, sp, plain, traced, runner, first
+
+
+def test_the_derivative_run_is_the_plain_test(sensitivity):
+    _, _, plain, traced, runner, _ = sensitivity
+    assert traced.steps == plain.steps and len(runner.d_f) == plain.shear_stress_Pa.size
+    np.testing.assert_allclose(traced.shear_stress_Pa, plain.shear_stress_Pa, rtol=1e-9)
+    np.testing.assert_allclose(traced.dilation_m, plain.dilation_m, rtol=1e-9, atol=1e-15)
+    assert runner.forced == 0
+
+
+def test_a_servo_interval_tangent_is_the_central_difference(sensitivity):
+    from jaxregolith.scenes.shear_gradient import _wall_forces
+    from jaxregolith.scenes.tangent import stretch_jit
+
+    _, _, _, _, runner, first = sensitivity
+    x0 = np.array([float(getattr(first["params"].pp, n)) for n in NAMES])
+    g = runner.d_f[0]  # [P, W, 3]: the first interval, its tangent started at zero
+
+    def mean_force(x):
+        seen, *_ = stretch_jit(first["state"], None, first["params"], first["cfg"],
+                               first["walls"], NAMES, jnp.asarray(x), first["n"], _wall_forces)
+        return np.asarray(seen).mean(axis=0)
+
+    for k in range(len(NAMES)):
+        h = 1e-6 * x0[k]
+        e = np.eye(len(NAMES))[k] * h
+        fd = (mean_force(x0 + e) - mean_force(x0 - e)) / (2 * h)
+        scale = np.max(np.abs(fd[2:, :]))  # the upper box and the platen
+        assert scale > 0
+        np.testing.assert_allclose(g[k, 2:, :], fd[2:, :], rtol=0, atol=1e-5 * scale)
+
+
+def test_peak_and_residual_gradients_are_their_windows_means(sensitivity):
+    from jaxregolith.scenes import shear_gradient as sg
+    from jaxregolith.scenes.mohr_coulomb import peak_window, residual_window
+
+    spec, _, plain, traced, runner, _ = sensitivity
+    area = shear._geometry(spec)[2] ** 2
+    d_f = np.stack(runner.d_f)
+    sens = sg.ShearSensitivity(traced, NAMES, np.zeros(3),
+                               -(d_f[:, :, 2, 0] + d_f[:, :, 3, 0]) / area, d_f[:, :, 3, 2] / area,
+                               100, 0)
+    w = peak_window(plain.shear_stress_Pa)
+    v, g = sens.peak()
+    assert v == pytest.approx(plain.peak_Pa, rel=1e-9)
+    np.testing.assert_allclose(g, sens.d_tau[w].mean(axis=0))
+    _, g_sigma = sens.peak(slope=0.5)
+    np.testing.assert_allclose(g_sigma, g - 0.5 * sens.d_sigma[w].mean(axis=0))
+    v, g = sens.residual()
+    tail = residual_window(plain.displacement_m)
+    assert v == pytest.approx(plain.residual_Pa, rel=1e-9)
+    np.testing.assert_allclose(g, sens.d_tau[tail].mean(axis=0))
+    assert np.all(np.isfinite(sens.d_tau)) and np.all(np.isfinite(sens.d_sigma))

@@ -61,9 +61,6 @@ __all__ = ["FIT_NAMES", "DEFAULT_FIT", "Curve", "Evaluation", "evaluate", "Torqu
 
 #: The parameters a torque curve can be fitted in (particle--particle, all positive).
 FIT_NAMES = ("surface_energy", "static_friction", "rolling_friction")
-#: Each fitted name's key in a materials file's particle--particle contact.
-MATERIAL_KEYS = {"surface_energy": "surface_energy_J_m2", "static_friction": "static_friction",
-                 "rolling_friction": "rolling_friction"}
 #: What is fitted by default: the torque curve of one soil identifies the cohesion best.
 DEFAULT_FIT = ("surface_energy",)
 #: The secant correction of the Jacobian's length is kept within these bounds.
@@ -444,15 +441,13 @@ def pour_rigs(scene, seeds, cache_dir=None, dtype=jnp.float64) -> list[Rig]:
 
 def start_values(materials, names) -> list[float]:
     """The values of ``names`` in ``materials``' particle--particle contact (a fit's start)."""
-    return [float(getattr(materials.particle_particle, MATERIAL_KEYS[n])) for n in names]
+    return [materials.particle_contact(n) for n in names]
 
 
 def fitted_materials(materials, fit: TorqueFit):
     """``materials`` with the fitted particle--particle values (only those: the fit varied the
     particle--particle contact, not the particle--wall one)."""
-    pp = replace(materials.particle_particle,
-                 **{MATERIAL_KEYS[n]: v for n, v in fit.x.items()})
-    return replace(materials, particle_particle=pp)
+    return materials.with_particle_contact(fit.x)
 
 
 def validate_fit(scene, fit: TorqueFit, seeds, cache_dir=None) -> Evaluation:

@@ -142,6 +142,28 @@ class Materials:
         _check(out, None)
         return out
 
+    def with_particle_contact(self, values: dict) -> "Materials":
+        """The particle--particle contact with some values replaced, named as the engine's
+        :class:`~jaxregolith.dem.Interaction` names them (``surface_energy``,
+        ``static_friction``, ...); the walls' contacts unchanged. Checked as a file is."""
+        key = {v: k for k, v in _CONTACT.items()}
+        bad = [n for n in values if n not in key]
+        if bad:
+            raise InputError(f"particle-particle parameter(s) {', '.join(map(repr, bad))} "
+                             f"unknown: choose from {', '.join(key)}", parameter="names")
+        pp = replace(self.particle_particle, **{key[n]: float(v) for n, v in values.items()})
+        out = replace(self, particle_particle=pp)
+        _check(out, None)
+        return out
+
+    def particle_contact(self, name: str) -> float:
+        """A particle--particle value by its engine name (``surface_energy``, ...)."""
+        key = {v: k for k, v in _CONTACT.items()}
+        if name not in key:
+            raise InputError(f"particle-particle parameter {name!r} unknown: choose from "
+                             f"{', '.join(key)}", parameter="names")
+        return float(getattr(self.particle_particle, key[name]))
+
     def to_params(self, *, density=None, gravity=(0.0, 0.0, -9.81), dtype=None) -> DEMParams:
         """The engine's :class:`~jaxregolith.dem.DEMParams` (``density``: the particle density
         [kg/m^3] to use instead of the file's; ``gravity``: a 3-vector [m/s^2])."""

@@ -12,8 +12,8 @@ the window leaves out -- how the parameters changed the state it starts from -- 
 estimator's bias; :mod:`benchmarks.dem_gradient_quality` measures it against central finite
 differences of the ensemble mean.
 
-* :func:`with_contact` -- the engine parameters with some particle--particle values replaced
-  (differentiably);
+* :func:`~.tangent.with_contact` (from :mod:`.tangent`, with the forward-mode stretch) -- the
+  engine parameters with some particle--particle values replaced (differentiably);
 * :func:`advance` -- the dig forward to the start of a sample interval (the sweep's own loop:
   the scoop's candidate lists, a stretch redone when they were short);
 * :class:`TorqueWindow` -- the window's mean torque and its gradient (reverse mode, one list);
@@ -24,7 +24,7 @@ differences of the ensemble mean.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -35,24 +35,11 @@ from jaxregolith.dem.integrate import rollout
 from jaxregolith.dem.state import OK
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.dig import Rig
+from jaxregolith.scenes.tangent import (CONTACT_NAMES, stretch_jit, with_contact,  # noqa: F401
+                                        zero_tangent)
 
 __all__ = ["CONTACT_NAMES", "HORIZON_STEPS", "with_contact", "advance", "TorqueWindow",
            "TorqueSensitivity", "torque_along"]
-
-#: The particle--particle parameters a window can be differentiated with respect to.
-CONTACT_NAMES = ("surface_energy", "static_friction", "rolling_friction", "restitution")
-
-
-def with_contact(params, names, values):
-    """``params`` with ``params.pp.<name>`` = ``values[k]`` for each of ``names`` (arrays:
-    jit-, grad- and vmap-able)."""
-    bad = [n for n in names if n not in CONTACT_NAMES]
-    if bad:
-        raise InputError(f"contact parameter(s) {', '.join(map(repr, bad))} unknown: choose "
-                         f"from {', '.join(CONTACT_NAMES)}", parameter="names")
-    pp = replace(params.pp, **{n: values[k] for k, n in enumerate(names)})
-    return replace(params, pp=pp)
-
 
 def advance(rig: Rig, state, params, samples: int):
     """The dig's state after the relaxation, the approach (``state`` None: from the bed) and
@@ -148,45 +135,10 @@ class TorqueWindow:
 # ---------------------------------------------------------------------------------------------
 
 
-def _floats(tree):
-    """(the inexact leaves of ``tree``, a function putting such leaves back into it)."""
-    leaves, tdef = jax.tree.flatten(tree)
-    mask = [jnp.issubdtype(jnp.result_type(x), jnp.inexact) for x in leaves]
-
-    def put(floats):
-        it = iter(floats)
-        return tdef.unflatten([next(it) if m else x for x, m in zip(leaves, mask)])
-
-    return [x for x, m in zip(leaves, mask) if m], put
-
-
-def _stretch(state, tangent, params, cfg, walls, names, values, n_steps):
-    """One stretch of ``n_steps`` steps from ``state`` with its lists (``walls``): the scoop's
-    torque at each step and, when ``tangent`` (the state's derivative with respect to each
-    parameter, a leading axis of one per name) is given, its derivative [P, n_steps] and the
-    final state's tangent -- forward mode, carried from one stretch to the next."""
-    fl, put = _floats(state)
-
-    def run(fl, x):
-        final, out = rollout(put(fl), with_contact(params, names, x), cfg, walls,
-                             n_steps=n_steps)
-        aux = (final, final.pairs.overflow, jnp.min(out.untested_room), final.bad_step)
-        return (_floats(final)[0], out.wall_torque[:, 1, 1]), aux
-
-    if tangent is None:
-        (_, torque), aux = run(fl, values)
-        return torque, None, None, aux
-
-    def along(t_fl, t_x):
-        return jax.jvp(run, (fl, values), (t_fl, t_x), has_aux=True)
-
-    eye = jnp.eye(len(names), dtype=values.dtype)
-    (_, torque), (t_final, t_torque), aux = jax.vmap(along, out_axes=(None, 0, None))(
-        tangent, eye)
-    return torque, t_torque, t_final, aux
-
-
-_stretch_jit = jax.jit(_stretch, static_argnames=("cfg", "names", "n_steps"))
+def _scoop_torque(out):
+    """The scoop (wall 1)'s torque about the pivot's y axis at each step, as the sweep
+    records it."""
+    return out.wall_torque[:, 1, 1]
 
 
 @dataclass(frozen=True)
@@ -262,9 +214,8 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
     dtype = state.particles.pos.dtype
     x = jnp.zeros(0, dtype) if names is None else jnp.stack(
         [jnp.asarray(getattr(params.pp, n), dtype) for n in names])
-    def zero(state):  # no dependence on the parameters through the state (yet)
-        return (None if names is None else
-                [jnp.zeros((len(names),) + f.shape, f.dtype) for f in _floats(state)[0]])
+    def zero(state):
+        return zero_tangent(state, names)
 
     tangent = zero(state)
     torques, d_torques, done, k = [], [], 0, 0
@@ -276,7 +227,8 @@ def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None,
         th1 = th0 + rig.scene.angular_speed * n * rig.dt
         for _ in range(MAX_REALLOCATIONS + 1):
             def run(w, state=state, tangent=tangent, n=n):
-                out = _stretch_jit(state, tangent, params, rig.cfg, w, names or (), x, n)
+                out = stretch_jit(state, tangent, params, rig.cfg, w, names or (), x, n,
+                                  _scoop_torque)
                 return out, out[3][2]
 
             (torque, t_torque, t_final, aux), w = rig.lists.stretch(

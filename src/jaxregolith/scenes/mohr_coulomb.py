@@ -5,6 +5,8 @@ squares and reports the cohesion c [Pa] and friction angle phi [deg] with their 
 (from the residual variance, n - 2 degrees of freedom; the friction angle's by the delta method,
 d phi = d(tan phi) / (1 + tan^2 phi)) and the coefficient of determination R^2. With two points
 the line is exact and the standard errors are undefined (NaN, said so in ``dof``).
+:func:`peak_window` and :func:`residual_window` say which records of a shear curve the peak
+and the residual points are the means of.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 
 from jaxregolith.errors import InputError
 
-__all__ = ["Envelope", "fit_envelope"]
+__all__ = ["Envelope", "fit_envelope", "peak_window", "residual_window"]
 
 
 @dataclass(frozen=True)
@@ -72,3 +74,16 @@ def fit_envelope(normal_stress_Pa, shear_stress_Pa) -> Envelope:
     phi = math.degrees(math.atan(slope))
     se_phi = math.degrees(se_slope / (1.0 + slope * slope))
     return Envelope(c, se_c, phi, se_phi, r2, n, dof, math.sqrt(rss / n))
+
+
+def peak_window(tau) -> slice:
+    """The records the peak is the mean of: the window of 2 % of the travel (at least one
+    record) with the largest mean shear stress."""
+    win = max(int(round(0.02 * len(tau))), 1)
+    start = int(np.argmax(np.convolve(tau, np.ones(win) / win, mode="valid")))
+    return slice(start, start + win)
+
+
+def residual_window(disp) -> np.ndarray:
+    """The records the residual is the mean of: the last 20 % of the travel."""
+    return disp >= 0.8 * disp[-1]

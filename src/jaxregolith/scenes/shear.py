@@ -65,7 +65,8 @@ from jaxregolith.errors import InputError
 from jaxregolith.io.materials import Materials
 from jaxregolith.scenes import bed as _bed
 from jaxregolith.scenes.run_files import load_run, save_run
-from jaxregolith.scenes.mohr_coulomb import Envelope, fit_envelope
+from jaxregolith.scenes.mohr_coulomb import (Envelope, fit_envelope, peak_window,
+                                             residual_window)
 from jaxregolith.scenes.scales import get_scale, scale_materials
 from jaxregolith.scenes.servo import PlatenServo, stiffness_estimate
 from jaxregolith.scenes.tasks import run_or_raise, runs_here
@@ -316,8 +317,11 @@ class ShearRun:
 
 
 def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, dtype=None,
-               record_state=None) -> ShearRun:
-    """Consolidate the specimen at ``sigma`` [Pa] and shear it (module docstring)."""
+               record_state=None, advance=None) -> ShearRun:
+    """Consolidate the specimen at ``sigma`` [Pa] and shear it (module docstring).
+    ``advance(state, params, cfg, walls, n_steps, shearing) -> (state, wall_force [n, W, 3])``
+    replaces the engine's :func:`~jaxregolith.dem.simulate` for each servo interval (the
+    derivative's runner of :mod:`.shear_gradient`)."""
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64) if dtype is None else dtype
     t_wall = time.perf_counter()
     s, d_max, width, height = _geometry(spec)
@@ -353,13 +357,16 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
     state = dem.init_state(dem.make_particles(jnp.asarray(sp.pos, dtype), r), params, cfg, walls)
     steps = 0
 
-    def servo_chunk(state, walls, z_p, v_z, t0):
-        res = dem.simulate(state, params, cfg, walls, n_steps=n_servo, chunk=n_servo)
-        f = res.outputs.wall_force  # [n, 4, 3]: force each wall receives
+    def servo_chunk(state, walls, z_p, v_z, t0, shearing=False):
+        if advance is None:
+            res = dem.simulate(state, params, cfg, walls, n_steps=n_servo, chunk=n_servo)
+            state, f = res.state, res.outputs.wall_force  # [n, 4, 3]: force each wall receives
+        else:
+            state, f = advance(state, params, cfg, walls, n_servo, shearing)
         sig = float(np.mean(f[:, 3, 2])) / area
         t1 = t0 + n_servo * dt
         z_new = z_p + v_z * n_servo * dt
-        return res.state, f, sig, z_new, servo.velocity(z_new, sig), t1
+        return state, f, sig, z_new, servo.velocity(z_new, sig), t1
 
     # consolidation: until the stress is within 2 % of the target for 10 servo intervals, and
     # at most 2 s (reported)
@@ -387,7 +394,7 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
     try:
         for k in range(n_chunks):
             walls = (floor, lower, upper, platen(z_p, v_z, t, speed))
-            state, f, sig, z_p, v_z, t = servo_chunk(state, walls, z_p, v_z, t)
+            state, f, sig, z_p, v_z, t = servo_chunk(state, walls, z_p, v_z, t, True)
             steps += n_servo
             fx = np.mean(f[:, 2, 0] + f[:, 3, 0])  # upper box and platen, force received
             disp.append(speed * (t - t_shear0))
@@ -403,11 +410,8 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
             bar.close()
     tau = np.asarray(tau)
     disp = np.asarray(disp)
-    win = max(int(round(0.02 * n_chunks)), 1)
-    smooth = np.convolve(tau, np.ones(win) / win, mode="valid")
-    peak = float(np.max(smooth))
-    tail = disp >= 0.8 * disp[-1]
-    residual = float(np.mean(tau[tail]))
+    peak_at, tail = peak_window(tau), residual_window(disp)
+    peak, residual = float(np.mean(tau[peak_at])), float(np.mean(tau[tail]))
     sig_rec = np.asarray(sig_rec)
     i_num = (speed / (BAND_D * d_mean)) * d_mean / math.sqrt(sigma / rho)
     return ShearRun(
