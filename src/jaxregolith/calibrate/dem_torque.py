@@ -218,9 +218,10 @@ class FitLog:
 
     names: tuple
     rows: list = field(default_factory=list)
+    unit: str = "Nm"
 
     def columns(self) -> list[str]:
-        return (["trial", "iteration", "accepted", "objective", "rms_Nm"]
+        return (["trial", "iteration", "accepted", "objective", f"rms_{self.unit}"]
                 + [f"{n}" for n in self.names] + [f"grad_{n}" for n in self.names]
                 + ["jacobian_scale", "damping", "dem_particle_steps", "wall_s"])
 
@@ -294,10 +295,11 @@ def fit_torque_curve(rigs, curve: Curve, x0, names=DEFAULT_FIT, *, max_iteration
 
 def fit_curve(evaluate_at, y, x0, names, *, replicates: int, max_iterations: int = 8,
               max_step: float = math.log(2.0), damping: float = 1e-3, work=None,
-              progress=None, estimator: str = "") -> TorqueFit:
+              progress=None, estimator: str = "", unit: str = "Nm") -> TorqueFit:
     """The fit's loop (module docstring) for any ``evaluate_at(x) -> Evaluation`` of
     ``replicates`` pours whose mean is compared with ``y`` (at the evaluation's angles):
-    :func:`fit_torque_curve` gives it the DEM digs."""
+    :func:`fit_torque_curve` gives it the DEM digs, :mod:`.dem_shear` the shear tests' peaks
+    (``unit``: the observable's, in the log's ``rms_<unit>`` column)."""
     names = tuple(names)
     x0 = np.asarray(x0, np.float64).reshape(-1)
     y = np.asarray(y, np.float64)
@@ -312,7 +314,7 @@ def fit_curve(evaluate_at, y, x0, names, *, replicates: int, max_iterations: int
                          parameter="max_iterations")
     if not (math.isfinite(max_step) and max_step > 0):
         raise InputError(f"max_step = {max_step!r} must be positive", parameter="max_step")
-    log = FitLog(names)
+    log = FitLog(names, unit=unit)
     t_start = time.perf_counter()
     saved = _state_path(work)
     if saved is not None and saved.is_file():
@@ -342,7 +344,8 @@ def fit_curve(evaluate_at, y, x0, names, *, replicates: int, max_iterations: int
         r = ev.mean - y
         g = j.T @ r / var
         row = {"trial": len(log.rows), "iteration": it, "accepted": int(accepted),
-               "objective": _objective(ev, y, var), "rms_Nm": float(np.sqrt(np.mean(r * r))),
+               "objective": _objective(ev, y, var),
+               f"rms_{unit}": float(np.sqrt(np.mean(r * r))),
                "jacobian_scale": sc, "damping": lam, "dem_particle_steps": ev.particle_steps,
                "wall_s": ev.wall_s}
         row.update({n: float(ev.x[k]) for k, n in enumerate(names)})

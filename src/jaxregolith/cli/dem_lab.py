@@ -41,21 +41,9 @@ def register(dem_subparsers) -> None:
         ),
     )
     _add_density(p, "specimen")
-    s = p.add_mutually_exclusive_group()
-    s.add_argument("--normal-stress", metavar="PA,PA,...",
-                   help="normal stresses in Pa (default: "
-                        + ",".join(f"{v:g}" for v in EXCAVATION_STRESSES_PA) + ", the excavation's)")
-    s.add_argument("--lab-range", action="store_true",
-                   help="the laboratory's normal stresses, "
-                        + ",".join(f"{v:g}" for v in LAB_STRESSES_PA) + " Pa")
     p.add_argument("--scale", default="cpu", choices=tuple(SCALES),
                    help="particle scale: cpu (6 mm, default), paper (3 mm), tiny (tests)")
-    p.add_argument("--box-width", type=float, default=10.0, metavar="D_MAX",
-                   help="box width in largest particle diameters (default 10, ASTM's minimum)")
-    p.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
-                   help="the shear's inertial number, which sets the speed (default 1e-3)")
-    p.add_argument("--travel", type=float, default=0.15, metavar="FRACTION",
-                   help="shear displacement over the box width (default 0.15)")
+    add_box_options(p)
     p.add_argument("--pour-surface-energy", type=float, default=None, metavar="J_M2",
                    help="pour the specimen with this surface energy (default: the test's), so "
                         "that tests at several --surface-energy values shear the same packing")
@@ -118,6 +106,32 @@ def register(dem_subparsers) -> None:
     r.set_defaults(func=_repose)
 
 
+def add_box_options(p) -> None:
+    """The shear box's options (``dem shear``, ``dem calibrate --target shear``)."""
+    s = p.add_mutually_exclusive_group()
+    s.add_argument("--normal-stress", metavar="PA,PA,...",
+                   help="normal stresses in Pa (default: "
+                        + ",".join(f"{v:g}" for v in EXCAVATION_STRESSES_PA) + ", the excavation's)")
+    s.add_argument("--lab-range", action="store_true",
+                   help="the laboratory's normal stresses, "
+                        + ",".join(f"{v:g}" for v in LAB_STRESSES_PA) + " Pa")
+    p.add_argument("--box-width", type=float, default=10.0, metavar="D_MAX",
+                   help="box width in largest particle diameters (default 10, ASTM's minimum)")
+    p.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
+                   help="the shear's inertial number, which sets the speed (default 1e-3)")
+    p.add_argument("--travel", type=float, default=0.15, metavar="FRACTION",
+                   help="shear displacement over the box width (default 0.15)")
+
+
+def box_spec(args, **kw) -> ShearSpec:
+    """The :class:`ShearSpec` of the box options and ``kw``, validated (errors name the
+    options)."""
+    spec = ShearSpec(normal_stresses=_stresses(args), width_d=args.box_width,
+                     inertial_number=args.inertial_number, travel_fraction=args.travel, **kw)
+    with option_names(_OPTIONS):
+        return spec.validate()
+
+
 def _add_run_options(p, replicates_say: str) -> None:
     """Replicates, seed, output folder (or --write-scene), progress bars and the materials
     options."""
@@ -175,12 +189,8 @@ def _shear(args) -> int:
     density = _density(args)
     replicates = _replicates(args)
     materials = materials_from_args(args, args.scale)
-    spec = ShearSpec(scale=args.scale, bulk_density=density, normal_stresses=_stresses(args),
-                     width_d=args.box_width, inertial_number=args.inertial_number,
-                     travel_fraction=args.travel, materials=materials, seed=args.seed,
-                     pour_surface_energy=args.pour_surface_energy)
-    with option_names(_OPTIONS):
-        spec.validate()
+    spec = box_spec(args, scale=args.scale, bulk_density=density, materials=materials,
+                    seed=args.seed, pour_surface_energy=args.pour_surface_energy)
     return finish(args, SceneSpec(spec, replicates=replicates))
 
 
