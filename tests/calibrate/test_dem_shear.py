@@ -34,6 +34,7 @@ class _Run:
 class _Sens:
     def __init__(self, peak, d_tau, d_sigma):
         self.run, self._d_tau, self._d_sigma = _Run(peak), d_tau, d_sigma
+        self.d_tau = np.stack([d_tau, d_tau * np.nan])  # one record computed, one not
 
     def peak(self, slope=None):
         g = self._d_tau if slope is None else self._d_tau - slope * self._d_sigma

@@ -260,16 +260,21 @@ def sensitivity(tested):
             first.update(state=state, params=params, cfg=cfg, walls=tuple(walls), n=n)
         return runner(state, params, cfg, walls, n, shearing)
 
-    plain = shear.shear_once(spec, sp, 300.0)
     traced = shear.shear_once(spec, sp, 300.0, advance=advance)
-    return spec, sp, plain, traced, runner, first
+    two_pass = sg.shear_sensitivity(spec, sp, 300.0, NAMES, horizon=100,
+                                    windows=("peak", "residual"))
+    # the plain test's run at 300 Pa: the same consolidation and speed, a longer travel, so
+    # its first records are this run's
+    plain = next(r for r in result.runs[0] if r.normal_stress_Pa == 300.0)
+    return spec, sp, plain, traced, runner, first, two_pass
 
 
 def test_the_derivative_run_is_the_plain_test(sensitivity):
-    _, _, plain, traced, runner, _ = sensitivity
-    assert traced.steps == plain.steps and len(runner.d_f) == plain.shear_stress_Pa.size
-    np.testing.assert_allclose(traced.shear_stress_Pa, plain.shear_stress_Pa, rtol=1e-9)
-    np.testing.assert_allclose(traced.dilation_m, plain.dilation_m, rtol=1e-9, atol=1e-15)
+    _, _, plain, traced, runner, _, _ = sensitivity
+    k = traced.shear_stress_Pa.size
+    assert len(runner.d_f) == k and 10 <= k < plain.shear_stress_Pa.size
+    np.testing.assert_allclose(traced.shear_stress_Pa, plain.shear_stress_Pa[:k], rtol=1e-9)
+    np.testing.assert_allclose(traced.dilation_m, plain.dilation_m[:k], rtol=1e-9, atol=1e-15)
     assert runner.forced == 0
 
 
@@ -277,7 +282,7 @@ def test_a_servo_interval_tangent_is_the_central_difference(sensitivity):
     from jaxregolith.scenes.shear_gradient import _wall_forces
     from jaxregolith.scenes.tangent import stretch_jit
 
-    _, _, _, _, runner, first = sensitivity
+    _, _, _, _, runner, first, _ = sensitivity
     x0 = np.array([float(getattr(first["params"].pp, n)) for n in NAMES])
     g = runner.d_f[0]  # [P, W, 3]: the first interval, its tangent started at zero
 
@@ -299,20 +304,29 @@ def test_peak_and_residual_gradients_are_their_windows_means(sensitivity):
     from jaxregolith.scenes import shear_gradient as sg
     from jaxregolith.scenes.mohr_coulomb import peak_window, residual_window
 
-    spec, _, plain, traced, runner, _ = sensitivity
+    spec, _, _, traced, runner, _, two_pass = sensitivity
     area = shear._geometry(spec)[2] ** 2
     d_f = np.stack(runner.d_f)
     sens = sg.ShearSensitivity(traced, NAMES, np.zeros(3),
                                -(d_f[:, :, 2, 0] + d_f[:, :, 3, 0]) / area, d_f[:, :, 3, 2] / area,
                                100, 0)
-    w = peak_window(plain.shear_stress_Pa)
+    w = peak_window(traced.shear_stress_Pa)
     v, g = sens.peak()
-    assert v == pytest.approx(plain.peak_Pa, rel=1e-9)
+    assert v == pytest.approx(traced.shear_stress_Pa[w].mean(), rel=1e-12)
     np.testing.assert_allclose(g, sens.d_tau[w].mean(axis=0))
     _, g_sigma = sens.peak(slope=0.5)
     np.testing.assert_allclose(g_sigma, g - 0.5 * sens.d_sigma[w].mean(axis=0))
     v, g = sens.residual()
-    tail = residual_window(plain.displacement_m)
-    assert v == pytest.approx(plain.residual_Pa, rel=1e-9)
+    tail = residual_window(traced.displacement_m)
+    assert v == pytest.approx(traced.shear_stress_Pa[tail].mean(), rel=1e-12)
     np.testing.assert_allclose(g, sens.d_tau[tail].mean(axis=0))
     assert np.all(np.isfinite(sens.d_tau)) and np.all(np.isfinite(sens.d_sigma))
+    # the two-pass estimator: the same derivatives where it computes them (the windows'
+    # restart blocks), NaN elsewhere, at the cost of the plain test and a few blocks
+    np.testing.assert_allclose(two_pass.run.shear_stress_Pa, traced.shear_stress_Pa, rtol=1e-9)
+    done = np.isfinite(two_pass.d_tau[:, 0])
+    assert done[w].all() and done[tail].all() and not done.all()
+    np.testing.assert_allclose(two_pass.d_tau[done], sens.d_tau[done], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(two_pass.peak(0.5)[1], g_sigma, rtol=1e-9)
+    with pytest.raises(InputError, match="windows"):
+        sg.shear_sensitivity(spec, None, 300.0, NAMES, windows=("middle",))

@@ -14,7 +14,8 @@ stresses, y_j = c + sigma_j tan(phi): matching four points on the line is matchi
 intercept and slope, with the points' own noise as weights.
 
 **The gradient** is the restarted forward-mode estimator of
-:func:`~jaxregolith.scenes.shear_gradient.shear_sensitivity` (the dig's, 100 steps), taken at
+:func:`~jaxregolith.scenes.shear_gradient.shear_sensitivity` (the dig's, 100 steps; two
+passes, so a trial costs about one plain test per pour and normal stress), taken at
 constant normal stress along the slope of the pours' own envelope (the servo's part,
 :mod:`~jaxregolith.scenes.shear_gradient`), and its length corrected from the steps by the
 secant of :func:`~.dem_torque.fit_curve`, whose loop (Levenberg--Marquardt in log x, trust
@@ -150,7 +151,9 @@ def evaluate_shear(spec: ShearSpec, specimens, names, x, *, gradient: bool = Tru
             else:
                 run = shear_once(at, sp, float(s))
             row.append(run.peak_Pa)
-            steps += run.steps * sp.pos.shape[0] * (1 + (len(names) if gradient else 0))
+            # the plain test, and the restart blocks run again in forward mode (1 + P each)
+            again = int(np.isfinite(se.d_tau[:, 0]).sum()) * spec.servo_steps if gradient else 0
+            steps += (run.steps + again * (1 + len(names))) * sp.pos.shape[0]
         peaks.append(row)
     peaks = np.asarray(peaks)
     jac = None

@@ -23,6 +23,12 @@ would have grown differently (the estimator's bias, measured by
   :func:`~.mohr_coulomb.peak_window` and :func:`~.mohr_coulomb.residual_window` pick, and so
   are their derivatives (the peak's window is held where the run put it).
 
+**Two passes.** A record's derivative depends only on the steps since its restart, so the
+peak's needs forward mode only in the restart blocks of the peak's window: the test is run
+plainly first, keeping the state at every restart, and those blocks are run again in forward
+mode (``windows=("peak",)``, the default): the same estimator at about the cost of the plain
+test, where forward mode over the whole shear (``windows=None``) costs about 1 + P tests.
+
 A stretch whose pair list overflowed is redone with grown lists from its start state, the
 tangent restarted there (its lists' shapes change): counted in ``forced_restarts``.
 """
@@ -67,7 +73,8 @@ class ShearSensitivity:
       run: the :class:`~.shear.ShearRun` (the records as the plain test gives them).
       names: the parameters. x: their values in the run.
       d_tau, d_sigma: [K, P] d shear stress / d theta and d normal stress / d theta [Pa per
-        unit of each parameter] of each of the shear's K records.
+        unit of each parameter] of each of the shear's K records (NaN for records outside
+        the ``windows`` asked for).
       horizon_steps: the tangent's restart interval. forced_restarts: restarts an overflow
         forced (module docstring).
     """
@@ -82,6 +89,10 @@ class ShearSensitivity:
 
     def _at(self, rows, slope):
         g = self.d_tau[rows].mean(axis=0)
+        if not np.all(np.isfinite(g)):
+            raise InputError("these records' derivatives were not computed: run "
+                             "shear_sensitivity with windows naming them (or None)",
+                             parameter="windows")
         return g if slope is None else g - slope * self.d_sigma[rows].mean(axis=0)
 
     def peak(self, slope=None):
@@ -133,14 +144,53 @@ class _Runner:
         return final, np.asarray(seen)
 
 
+class _Recorder:
+    """shear_once's ``advance`` for the first of two passes: the engine's own driver, and each
+    shear interval's walls and, where the tangent restarts, its start state."""
+
+    def __init__(self, every: int):
+        self.every, self.k, self.starts, self.walls = every, 0, {}, []
+
+    def __call__(self, state, params, cfg, walls, n_steps, shearing):
+        if shearing:
+            if self.k % self.every == 0:
+                self.starts[self.k] = state
+            self.walls.append(tuple(walls))
+            self.params, self.cfg, self.n, self.k = params, cfg, n_steps, self.k + 1
+        res = dem.simulate(state, params, cfg, walls, n_steps=n_steps, chunk=n_steps)
+        return res.state, res.outputs.wall_force
+
+
+def _blocks_again(rec: _Recorder, names, records) -> tuple[dict, int]:
+    """The second pass: the restart blocks that hold ``records`` run again from their
+    stored start states in forward mode; {record: [P, W, 3] derivative}, forced restarts."""
+    out, forced = {}, 0
+    for b in sorted({(k // rec.every) * rec.every for k in records}):
+        runner = _Runner(names, rec.every)
+        runner.k, state = b, rec.starts[b]
+        for k in range(b, min(b + rec.every, rec.k)):
+            state, _ = runner(state, rec.params, rec.cfg, rec.walls[k], rec.n, True)
+            out[k] = runner.d_f[-1]
+        forced += runner.forced
+    return out, forced
+
+
 def shear_sensitivity(spec: ShearSpec, sp: Specimen, sigma: float, names, *,
-                      horizon: int = HORIZON_STEPS, values=None, progress=False,
-                      dtype=None) -> ShearSensitivity:
+                      horizon: int = HORIZON_STEPS, values=None, windows=("peak",),
+                      progress=False, dtype=None) -> ShearSensitivity:
     """Consolidate and shear the specimen ``sp`` at ``sigma`` [Pa] as
-    :func:`~.shear.shear_once` does, with the derivatives of every record with respect to
-    the particle--particle parameters ``names`` (module docstring); ``values`` (one per
-    name) replace the materials' values first. ``horizon`` [steps] is rounded to whole servo
-    intervals (at least one)."""
+    :func:`~.shear.shear_once` does, with the derivatives of its records with respect to the
+    particle--particle parameters ``names`` (module docstring); ``values`` (one per name)
+    replace the materials' values first. ``horizon`` [steps] is rounded to whole servo
+    intervals (at least one).
+
+    ``windows``: the records whose derivatives are wanted, ``"peak"`` and/or ``"residual"``:
+    the test is run plainly, keeping the state at every restart of the tangent, and only the
+    restart blocks that hold those records are run again in forward mode (the derivative of
+    a record depends only on the steps since its block began, so this is the same estimator
+    at about the cost of the plain test); the other records' derivatives are NaN.
+    ``windows=None``: every record, the whole shear in forward mode (about 1 + P plain
+    tests)."""
     names = tuple(names)
     if not names:
         raise InputError("names: give one or more particle-particle parameters to "
@@ -148,18 +198,35 @@ def shear_sensitivity(spec: ShearSpec, sp: Specimen, sigma: float, names, *,
     if not (isinstance(horizon, int) and horizon >= 1):
         raise InputError(f"horizon = {horizon!r} must be an integer >= 1 (steps)",
                          parameter="horizon")
+    bad = [w for w in (windows or ()) if w not in ("peak", "residual")]
+    if bad:
+        raise InputError(f"windows = {windows!r}: choose from 'peak', 'residual' (or None: "
+                         "every record)", parameter="windows")
     if values is not None:
         spec = with_values(spec, names, values)
-    runner = _Runner(names, max(int(round(horizon / spec.servo_steps)), 1))
-    run = shear_once(spec, sp, sigma, progress=progress, dtype=dtype, advance=runner)
+    every = max(int(round(horizon / spec.servo_steps)), 1)
+    if windows is None:
+        runner = _Runner(names, every)
+        run = shear_once(spec, sp, sigma, progress=progress, dtype=dtype, advance=runner)
+        d_f, forced = np.stack(runner.d_f), runner.forced  # [K, P, W, 3]
+    else:
+        rec = _Recorder(every)
+        run = shear_once(spec, sp, sigma, progress=progress, dtype=dtype, advance=rec)
+        wanted = set()
+        if "peak" in windows:
+            wanted |= set(range(rec.k)[peak_window(run.shear_stress_Pa)])
+        if "residual" in windows:
+            wanted |= set(np.flatnonzero(residual_window(run.displacement_m)).tolist())
+        got, forced = _blocks_again(rec, names, wanted)
+        d_f = np.full((rec.k, len(names)) + next(iter(got.values())).shape[1:], np.nan)
+        for k, v in got.items():
+            d_f[k] = v
     _, _, width, _ = _geometry(spec)
     area = width * width
-    d_f = np.stack(runner.d_f)  # [K, P, W, 3]
     d_tau = -(d_f[:, :, _UPPER, 0] + d_f[:, :, _PLATEN, 0]) / area
     d_sigma = d_f[:, :, _PLATEN, 2] / area
     x = np.array([spec.mats.particle_contact(n) for n in names])
-    return ShearSensitivity(run, names, x, d_tau, d_sigma,
-                            runner.every * spec.servo_steps, runner.forced)
+    return ShearSensitivity(run, names, x, d_tau, d_sigma, every * spec.servo_steps, forced)
 
 
 def with_values(spec: ShearSpec, names, values) -> ShearSpec:
