@@ -124,6 +124,12 @@ def test_command_runs(command, tmp_path, monkeypatch, capsys):
         "fitted": {"surface_energy": 1.0}, "std_errors": None, "stop_reason": "recorded",
         "target": {"peak_torque_Nm": 1.0},
         "achieved": {"peak_torque_Nm": 1.0, "peak_torque_Nm_std": 0.0, "rms_gap_Nm": 0.0}})
+    import jaxregolith.calibrate.dem_shear_files as shear_files
+
+    monkeypatch.setattr(shear_files, "calibrate_to_envelope", lambda **k: recorder(**k) and {
+        "fitted": {"surface_energy": 1.0}, "std_errors": None, "stop_reason": "recorded",
+        "achieved": {"cohesion_Pa": 1.0, "cohesion_se_Pa": 0.0, "friction_angle_deg": 1.0,
+                     "friction_angle_se_deg": 0.0}})
     from jaxregolith.dem.validate import Case
 
     def recorded_case(name):
