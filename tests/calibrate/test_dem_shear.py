@@ -87,7 +87,8 @@ def test_the_fit_recovers_a_known_soil_within_its_standard_errors(monkeypatch, t
     _soil(monkeypatch, calls)
     specimens = [_Specimen(e) for e in (0.03, -0.02, 0.01)]
     target = ds.ShearTarget(1.6 * K_C * 0.2 / 1.0, math.degrees(math.atan(K_T * 0.6)), 1350.0)
-    fit = ds.fit_shear(SPEC, specimens, target, max_iterations=12, work=tmp_path)
+    fit = ds.fit_shear(SPEC, specimens, target, max_iterations=12, work=tmp_path,
+                       constant_stress=True)
     hidden = {"surface_energy": target.cohesion_Pa / K_C / (1 + np.mean([0.03, -0.02, 0.01])),
               "static_friction": math.tan(math.radians(target.friction_angle_deg)) / K_T
               / (1 + np.mean([0.03, -0.02, 0.01]))}
@@ -134,8 +135,13 @@ def test_the_jacobian_is_taken_at_constant_normal_stress(monkeypatch):
     calls = []
     _soil(monkeypatch, calls)
     names, x = ("surface_energy", "static_friction"), np.array([0.2, 0.6])
-    ev = ds.evaluate_shear(SPEC, [_Specimen(0.0), _Specimen(0.0)], names, x)
+    ev = ds.evaluate_shear(SPEC, [_Specimen(0.0), _Specimen(0.0)], names, x,
+                           constant_stress=True)
     sig = np.asarray(SIG)
     exact = np.stack([np.full(sig.size, K_C), sig * K_T], axis=1) * x  # d peak / d log x
     np.testing.assert_allclose(ev.jac, np.stack([BIAS * exact] * 2), rtol=1e-9)
     np.testing.assert_allclose(ev.torque[0], K_C * 0.2 + sig * K_T * 0.6, rtol=1e-12)
+    # the default: the platen held, the estimator's derivative as it is
+    held = ds.evaluate_shear(SPEC, [_Specimen(0.0), _Specimen(0.0)], names, x)
+    d_sig = SIGMA_PART * sig[:, None] * np.ones(2)
+    np.testing.assert_allclose(held.jac[0], BIAS * exact + K_T * 0.6 * d_sig * x, rtol=1e-9)

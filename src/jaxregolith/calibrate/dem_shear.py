@@ -15,9 +15,12 @@ intercept and slope, with the points' own noise as weights.
 
 **The gradient** is the restarted forward-mode estimator of
 :func:`~jaxregolith.scenes.shear_gradient.shear_sensitivity` (the dig's, 100 steps; two
-passes, so a trial costs about one plain test per pour and normal stress), taken at
-constant normal stress along the slope of the pours' own envelope (the servo's part,
-:mod:`~jaxregolith.scenes.shear_gradient`), and its length corrected from the steps by the
+passes, so a trial costs about one plain test per pour and normal stress), with the platen
+held as the servo moved it (``constant_stress=True``: the servo's part taken out along the
+pours' envelope, turned both derivatives negative at Table 5's values on the tiny box,
+where more friction or adhesion raises the peak: the truncated window's rise of the platen's
+stress is a transient of dilation against a held platen, not the quasi-static trade along
+the envelope; docs/dem-shear-calibration.md), and its length corrected from the steps by the
 secant of :func:`~.dem_torque.fit_curve`, whose loop (Levenberg--Marquardt in log x, trust
 region, rejected trials, the sandwich covariance, resume) this fit shares.
 
@@ -130,11 +133,13 @@ def _check_names(names) -> tuple:
 
 
 def evaluate_shear(spec: ShearSpec, specimens, names, x, *, gradient: bool = True,
-                   horizon: int = HORIZON_STEPS) -> Evaluation:
+                   horizon: int = HORIZON_STEPS, constant_stress: bool = False) -> Evaluation:
     """Shear every specimen at every normal stress of ``spec`` at values ``x`` of ``names``:
     the peaks ``torque`` [R, S] (the fit's observable; ``rotation_deg`` holds the normal
-    stresses [Pa]) and, with ``gradient``, ``jac`` [R, S, P] = d peak / d log x at constant
-    normal stress along the slope of these pours' envelope."""
+    stresses [Pa]) and, with ``gradient``, ``jac`` [R, S, P] = d peak / d log x: the
+    estimator's with the platen held (the default), or with ``constant_stress`` at constant
+    normal stress along the slope of these pours' envelope (measured to be the worse one:
+    docs/dem-shear-calibration.md)."""
     names = _check_names(names)
     x = np.asarray(x, np.float64)
     at = with_values(spec, names, x)
@@ -158,7 +163,7 @@ def evaluate_shear(spec: ShearSpec, specimens, names, x, *, gradient: bool = Tru
     peaks = np.asarray(peaks)
     jac = None
     if gradient:
-        slope = math.tan(math.radians(
+        slope = None if not constant_stress else math.tan(math.radians(
             fit_envelope(np.tile(sig, len(specimens)), peaks.ravel()).friction_angle_deg))
         jac = np.stack([se.peak(slope)[1] * x for se in sens]).reshape(
             len(specimens), sig.size, len(names))
@@ -173,7 +178,8 @@ def pour_specimens(spec: ShearSpec, replicates: int, cache_dir=None) -> list:
 
 def fit_shear(spec: ShearSpec, specimens, target: ShearTarget, names=DEFAULT_FIT, *,
               max_iterations: int = 8, max_step: float = math.log(2.0),
-              horizon: int = HORIZON_STEPS, work=None, progress=None) -> TorqueFit:
+              horizon: int = HORIZON_STEPS, constant_stress: bool = False, work=None,
+              progress=None) -> TorqueFit:
     """Fit ``names`` (from ``spec``'s materials) so that the mean peak shear stress of the
     ``specimens`` at ``spec``'s normal stresses lies on ``target``'s line (module
     docstring); ``work``: the fit's state and ``history.csv`` (resumable)."""
@@ -186,12 +192,15 @@ def fit_shear(spec: ShearSpec, specimens, target: ShearTarget, names=DEFAULT_FIT
         raise InputError(f"start values {x0} of {', '.join(names)} must be positive (the fit "
                          "works in their logarithm)", parameter="x0")
     y = target.at(spec.normal_stresses)
-    return fit_curve(lambda x: evaluate_shear(spec, specimens, names, x, horizon=horizon), y,
+    how = ("at constant normal stress along the pours' envelope" if constant_stress
+           else "the platen held")
+    return fit_curve(lambda x: evaluate_shear(spec, specimens, names, x, horizon=horizon,
+                                              constant_stress=constant_stress), y,
                      x0, names, replicates=len(specimens), max_iterations=max_iterations,
                      max_step=max_step, work=work, progress=progress, unit="Pa",
-                     estimator=f"restarted forward-mode tangent through the shear, horizon "
-                               f"{horizon} steps, at constant normal stress along the pours' "
-                               "envelope; Jacobian length corrected by the secant of the steps")
+                     estimator=f"restarted forward-mode tangent through the shear (two "
+                               f"passes), horizon {horizon} steps, {how}; Jacobian length "
+                               "corrected by the secant of the steps")
 
 
 def fitted_spec(spec: ShearSpec, fit: TorqueFit) -> ShearSpec:
