@@ -35,7 +35,8 @@ from jaxregolith.dem.integrate import rollout
 from jaxregolith.dem.state import OK
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.dig import Rig
-from jaxregolith.scenes.tangent import (CONTACT_NAMES, stretch_jit, with_contact,  # noqa: F401
+from jaxregolith.scenes.tangent import (CONTACT_NAMES, HORIZON_STEPS,  # noqa: F401
+                                        MAX_REALLOCATIONS, stretch_jit, with_contact,
                                         zero_tangent)
 
 __all__ = ["CONTACT_NAMES", "HORIZON_STEPS", "with_contact", "advance", "TorqueWindow",
@@ -163,14 +164,6 @@ class TorqueSensitivity:
                              parameter="n_steps")
         g = None if self.d_torque is None else self.d_torque[:n_steps].mean(axis=0)
         return float(self.torque[:n_steps].mean()), g
-
-
-#: A stretch whose lists overflowed is redone with grown lists at most this often.
-MAX_REALLOCATIONS = 20
-
-#: The default estimator's truncation horizon [steps]: the tangent restarts this often
-#: (chosen from benchmarks/dem_gradient_quality.py's curves, docs/dem-gradients.md).
-HORIZON_STEPS = 100
 
 
 def torque_along(rig: Rig, state, params, sample: int, n_steps: int, names=None, *,

@@ -9,16 +9,18 @@ per parameter), and the tangent is set to zero every ``horizon`` steps, so the d
 each record holds the dependence on the parameters through the steps since the last restart
 only -- the contact forces' own response on the fabric the specimen has, not how the fabric
 would have grown differently (the estimator's bias, measured by
-``benchmarks/dem_gradient_quality.py --observable shear``).
+``benchmarks/shear_gradient_quality.py``). The horizon is the dig's
+(:data:`~.tangent.HORIZON_STEPS`), rounded to whole servo intervals.
 
 * **The records' derivatives.** d tau / d theta and d sigma / d theta for every record of the
   shear (tau the shear stress on the upper half and the platen, sigma the platen's normal
   stress), with the platen's motion held as the servo set it in the run.
-* **At constant normal stress.** In the test the servo holds sigma; in a window of the
-  tangent the platen's motion is fixed, so a parameter that stiffens the contacts raises
-  sigma too. What the servo would do is taken out along the envelope:
-  ``d tau|_sigma = d tau - tan(phi) d sigma``, with ``tan(phi)`` the slope of the envelope
-  (:meth:`ShearSensitivity.peak`'s ``slope``, the calibrator gives the pours' own).
+* **At constant normal stress** (an option). In the test the servo holds sigma; in a window
+  of the tangent the platen's motion is fixed, so a parameter that stiffens the contacts
+  raises sigma too. :meth:`ShearSensitivity.peak` with a ``slope`` takes out what the servo
+  would do along the envelope, ``d tau|_sigma = d tau - tan(phi) d sigma``; on the tiny box
+  this turned the derivatives negative (docs/dem-shear-calibration.md), so the calibrator
+  uses the platen-held derivative by default.
 * **Peak and residual** are the means of the records that
   :func:`~.mohr_coulomb.peak_window` and :func:`~.mohr_coulomb.residual_window` pick, and so
   are their derivatives (the peak's window is held where the run put it).
@@ -46,15 +48,10 @@ from jaxregolith.dem.state import OK
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.mohr_coulomb import peak_window, residual_window
 from jaxregolith.scenes.shear import ShearRun, ShearSpec, Specimen, _geometry, shear_once
-from jaxregolith.scenes.tangent import stretch_jit, zero_tangent
+from jaxregolith.scenes.tangent import (HORIZON_STEPS, MAX_REALLOCATIONS, stretch_jit,
+                                        zero_tangent)
 
 __all__ = ["HORIZON_STEPS", "ShearSensitivity", "shear_sensitivity", "with_values"]
-
-#: The default estimator's truncation horizon [steps] (the dig's, docs/dem-gradients.md):
-#: rounded to whole servo intervals.
-HORIZON_STEPS = 100
-#: A stretch whose lists overflowed is redone with grown lists at most this often.
-MAX_REALLOCATIONS = 20
 
 # the walls of the test (shear.py's order): floor, lower box, upper box, platen
 _UPPER, _PLATEN = 2, 3

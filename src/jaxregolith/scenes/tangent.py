@@ -20,11 +20,17 @@ import jax.numpy as jnp
 from jaxregolith.dem.integrate import rollout
 from jaxregolith.errors import InputError
 
-__all__ = ["CONTACT_NAMES", "with_contact", "float_leaves", "zero_tangent", "stretch",
-           "stretch_jit"]
+__all__ = ["CONTACT_NAMES", "HORIZON_STEPS", "MAX_REALLOCATIONS", "with_contact",
+           "float_leaves", "zero_tangent", "stretch", "stretch_jit"]
 
 #: The particle--particle parameters a stretch can be differentiated with respect to.
 CONTACT_NAMES = ("surface_energy", "static_friction", "rolling_friction", "restitution")
+#: The default estimator's truncation horizon [steps]: the tangent restarts this often
+#: (chosen from benchmarks/dem_gradient_quality.py's curves of the dig,
+#: docs/dem-gradients.md; the shear test uses it too).
+HORIZON_STEPS = 100
+#: A stretch whose lists overflowed is redone with grown lists at most this often.
+MAX_REALLOCATIONS = 20
 
 
 def with_contact(params, names, values):
