@@ -17,10 +17,9 @@ intercept and slope, with the points' own noise as weights.
 :func:`~jaxregolith.scenes.shear_gradient.shear_sensitivity` (the dig's, 100 steps; two
 passes, so a trial costs about one plain test per pour and normal stress), with the platen
 held as the servo moved it (``constant_stress=True``: the servo's part taken out along the
-pours' envelope, turned both derivatives negative at Table 5's values on the tiny box,
-where more friction or adhesion raises the peak: the truncated window's rise of the platen's
-stress is a transient of dilation against a held platen, not the quasi-static trade along
-the envelope; docs/dem-shear-calibration.md), and its length corrected from the steps by the
+pours' envelope; benchmarks/shear_gradient_quality.py compares the two against finite
+differences of the ensemble mean, docs/dem-shear-calibration.md), and its length corrected
+from the steps by the
 secant of :func:`~.dem_torque.fit_curve`, whose loop (Levenberg--Marquardt in log x, trust
 region, rejected trials, the sandwich covariance, resume) this fit shares.
 
@@ -138,8 +137,8 @@ def evaluate_shear(spec: ShearSpec, specimens, names, x, *, gradient: bool = Tru
     the peaks ``torque`` [R, S] (the fit's observable; ``rotation_deg`` holds the normal
     stresses [Pa]) and, with ``gradient``, ``jac`` [R, S, P] = d peak / d log x: the
     estimator's with the platen held (the default), or with ``constant_stress`` at constant
-    normal stress along the slope of these pours' envelope (measured to be the worse one:
-    docs/dem-shear-calibration.md)."""
+    normal stress along the slope of these pours' envelope (docs/dem-shear-calibration.md
+    compares them)."""
     names = _check_names(names)
     x = np.asarray(x, np.float64)
     at = with_values(spec, names, x)

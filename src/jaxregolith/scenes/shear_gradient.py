@@ -18,9 +18,9 @@ would have grown differently (the estimator's bias, measured by
 * **At constant normal stress** (an option). In the test the servo holds sigma; in a window
   of the tangent the platen's motion is fixed, so a parameter that stiffens the contacts
   raises sigma too. :meth:`ShearSensitivity.peak` with a ``slope`` takes out what the servo
-  would do along the envelope, ``d tau|_sigma = d tau - tan(phi) d sigma``; on the tiny box
-  this turned the derivatives negative (docs/dem-shear-calibration.md), so the calibrator
-  uses the platen-held derivative by default.
+  would do along the envelope, ``d tau|_sigma = d tau - tan(phi) d sigma``. It shortens a
+  derivative the window already gives too short (docs/dem-shear-calibration.md), so the
+  calibrator uses the platen-held one by default.
 * **Peak and residual** are the means of the records that
   :func:`~.mohr_coulomb.peak_window` and :func:`~.mohr_coulomb.residual_window` pick, and so
   are their derivatives (the peak's window is held where the run put it).
