@@ -145,3 +145,40 @@ def test_the_jacobian_is_taken_at_constant_normal_stress(monkeypatch):
     held = ds.evaluate_shear(SPEC, [_Specimen(0.0), _Specimen(0.0)], names, x)
     d_sig = SIGMA_PART * sig[:, None] * np.ones(2)
     np.testing.assert_allclose(held.jac[0], BIAS * exact + K_T * 0.6 * d_sig * x, rtol=1e-9)
+
+
+def test_the_files_give_the_fit_and_materials_a_dem_command_reads(monkeypatch, tmp_path):
+    import json
+
+    from jaxregolith.calibrate.dem_shear_files import write_outputs
+    from jaxregolith.io.materials import read_materials
+
+    calls = []
+    _soil(monkeypatch, calls)
+    target = ds.table3_target("medium", 1350.0)
+    fit = ds.fit_shear(SPEC, [_Specimen(0.02), _Specimen(-0.02)], target, max_iterations=3)
+    peaks = [list(target.at(SIG) * 1.01), list(target.at(SIG) * 0.98)]
+    achieved = {"cohesion_Pa": 480.0, "cohesion_se_Pa": 40.0, "friction_angle_deg": 28.0,
+                "friction_angle_se_deg": 1.0, "cohesion_Pa_std": 30.0,
+                "friction_angle_deg_std": 0.5, "bulk_density_kg_m3": 1350.0,
+                "bulk_density_kg_m3_std": 0.0, "peak_shear_stresses_Pa": peaks,
+                "particle_steps": 1000}
+    s = write_outputs(tmp_path, fit, achieved, spec=SPEC, target=target,
+                      validation_seeds=[1000, 1001], validation_wall_s=1.0, command="test",
+                      wall_s=2.0)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("fitted", "std_errors", "correlation", "target", "achieved", "validation_seeds",
+                "iterations", "dem_runs", "dem_particle_steps", "wall_s", "converged",
+                "estimator", "reproduce"):
+        assert key in on_disk, key
+    for key in ("cohesion_Pa", "friction_angle_deg", "bulk_density_kg_m3"):
+        assert key in on_disk["achieved"] and key + "_std" in on_disk["achieved"]
+    # 480 Pa is within 15 % of 500, 28.0 deg within 1.5 deg of 27.4
+    assert s["achieved"]["cohesion_within"] and s["achieved"]["friction_angle_within"]
+    assert s["target_reached"] and s["dem_runs"] == (fit.dem_runs + 2) * len(SIG)
+    mats = read_materials(tmp_path / "calibrated_materials.json")
+    for n, v in fit.x.items():
+        assert mats.particle_contact(n) == pytest.approx(v, rel=1e-12)
+    assert "--pour-surface-energy 0.166667" in s["reproduce"]
+    assert (tmp_path / "calibration.png").stat().st_size > 0
+    assert (tmp_path / "envelope.csv").read_text().count("\n") == 2 + len(SIG)

@@ -29,9 +29,14 @@ too, and with all three the fit reports the pair it cannot separate (``identifia
 the correlation); the angle of repose or the penetration resistance is the third observable
 that would separate them (docs/dem-shear-calibration.md).
 
-**Validation.** Fresh pours (seeds ``seed + 1000``..., never used in the fit), poured *and*
-sheared with the calibrated materials, as ``dem shear --materials calibrated_materials.json``
-would: their envelope (every point, and each pour's own for the spread) is ``achieved``.
+**Validation.** Fresh pours (seeds ``seed + 1000``..., never used in the fit), poured as the
+fit's were (at the start's surface energy: the specimens are held through the fit, and a
+stickier pour is a looser one, so the pour's surface energy is part of the calibrated soil's
+recipe) and sheared with the calibrated materials, as ``dem shear --materials
+calibrated_materials.json --pour-surface-energy G0`` would (the summary gives the command):
+their envelope (every point, and each pour's own for the spread) is ``achieved``. Poured at
+the calibrated surface energy instead, the tiny box's fresh pours came out looser and weaker
+(docs/dem-shear-calibration.md).
 """
 
 from __future__ import annotations
@@ -207,11 +212,21 @@ def fitted_spec(spec: ShearSpec, fit: TorqueFit) -> ShearSpec:
     return with_values(spec, fit.names, [fit.x[n] for n in fit.names])
 
 
+def pour_surface_energy(spec: ShearSpec) -> float:
+    """The surface energy [J/m^2] the fit's specimens were poured with (the start's): part of
+    the calibrated soil's recipe, because a stickier pour is a looser one."""
+    if spec.pour_surface_energy is not None:
+        return float(spec.pour_surface_energy)
+    return spec.mats.particle_particle.surface_energy_J_m2
+
+
 def validate_shear(spec: ShearSpec, fit: TorqueFit, replicates: int, out, *, workers=1,
                    scheduler=None, progress=False):
-    """Fresh pours (seeds ``spec.seed + 1000``...), poured and sheared with the calibrated
-    materials as ``dem shear`` would (runs saved in ``out``: resumable): the test's
-    :class:`~jaxregolith.scenes.shear.ShearResult`."""
-    val = replace(fitted_spec(spec, fit), seed=spec.seed + 1000, pour_surface_energy=None)
+    """Fresh pours (seeds ``spec.seed + 1000``...), poured as the fit's were (at
+    :func:`pour_surface_energy`) and sheared with the calibrated materials, as
+    ``dem shear --materials calibrated_materials.json --pour-surface-energy G0`` would (runs
+    saved in ``out``: resumable): the test's :class:`~jaxregolith.scenes.shear.ShearResult`."""
+    val = replace(fitted_spec(spec, fit), seed=spec.seed + 1000,
+                  pour_surface_energy=pour_surface_energy(spec))
     return run_shear(val, out, replicates=replicates, workers=workers, scheduler=scheduler,
                      progress=progress)

@@ -109,6 +109,16 @@ def write_outputs(out: Path, fit: TorqueFit, achieved: dict, *, spec, target, va
         "fit_pours": envelope_of(fit.final), "start_pours": envelope_of(fit.start),
         "seeds": [spec.seed + k for k in range(fit.start.torque.shape[0])],
         "validation_seeds": list(validation_seeds),
+        "pour_surface_energy_J_m2": ds.pour_surface_energy(spec),
+        "reproduce": ("jaxregolith dem shear --materials calibrated_materials.json "
+                      f"--pour-surface-energy {ds.pour_surface_energy(spec):.6g} --bulk-density "
+                      f"{spec.bulk_density:g} --scale {spec.scale} --normal-stress "
+                      + ",".join(f"{v:g}" for v in spec.normal_stresses)
+                      + f" --box-width {spec.width_d:g} --inertial-number "
+                      f"{spec.inertial_number:g} --travel {spec.travel_fraction:g} --seed "
+                      f"{spec.seed + 1000} --replicates {len(validation_seeds)} "
+                      "--out validation_again"),
+        "target_reached": bool(achieved["cohesion_within"] and achieved["friction_angle_within"]),
         # a DEM run: one specimen sheared at one normal stress
         "iterations": fit.iterations,
         "dem_runs": (fit.dem_runs + len(validation_seeds)) * sig.size,
