@@ -49,7 +49,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxregolith.calibrate.dem_torque import Evaluation, TorqueFit, fit_curve
+from jaxregolith.calibrate.dem_torque import (FIT_NAMES, Evaluation, TorqueFit,  # noqa: F401
+                                              _check_names, fit_curve)
 from jaxregolith.errors import InputError
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
 from jaxregolith.scenes.shear import ShearSpec, prepare_specimen, run_shear, shear_once
@@ -59,8 +60,6 @@ from jaxregolith.scenes.shear_files import table3
 __all__ = ["FIT_NAMES", "DEFAULT_FIT", "ShearTarget", "table3_target", "read_targets",
            "evaluate_shear", "fit_shear", "validate_shear"]
 
-#: The parameters a shear envelope can be fitted in (particle--particle, all positive).
-FIT_NAMES = ("surface_energy", "static_friction", "rolling_friction")
 #: Two numbers (c, phi) identify two parameters: the surface energy and the static friction.
 DEFAULT_FIT = ("surface_energy", "static_friction")
 
@@ -125,15 +124,6 @@ def read_targets(path, state: str, bulk_density: float) -> ShearTarget:
         raise InputError(f"--targets {path}: cannot read it ({exc.strerror})",
                          parameter="targets") from None
     return _from_rows(rows, state, bulk_density, str(path))
-
-
-def _check_names(names) -> tuple:
-    names = tuple(names)
-    bad = [n for n in names if n not in FIT_NAMES]
-    if not names or bad or len(set(names)) != len(names):
-        raise InputError(f"fit = {','.join(names) or '(none)'}: give one or more distinct names "
-                         f"of {', '.join(FIT_NAMES)}", parameter="fit")
-    return names
 
 
 def evaluate_shear(spec: ShearSpec, specimens, names, x, *, gradient: bool = True,

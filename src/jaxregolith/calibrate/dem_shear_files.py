@@ -16,6 +16,7 @@ import numpy as np
 from jaxregolith import __version__
 from jaxregolith.calibrate import dem_shear as ds
 from jaxregolith.calibrate.dem_torque import Evaluation, TorqueFit
+from jaxregolith.calibrate.dem_torque_files import plot_history
 from jaxregolith.io.materials import write_materials
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
 from jaxregolith.scenes.workflow import git_commit, json_default
@@ -157,23 +158,8 @@ def _plot(path: Path, fit: TorqueFit, achieved: dict, sig, target) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = fit.log.rows
     fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(14, 4), constrained_layout=True)
-    trial = [r["trial"] for r in rows]
-    ok = [bool(r["accepted"]) for r in rows]
-    obj = [r["objective"] for r in rows]
-    a1.semilogy(trial, obj, "-", color="0.6")
-    a1.semilogy([t for t, k in zip(trial, ok) if k], [o for o, k in zip(obj, ok) if k], "o",
-                label="accepted")
-    a1.semilogy([t for t, k in zip(trial, ok) if not k], [o for o, k in zip(obj, ok) if not k],
-                "x", label="rejected")
-    a1.set(xlabel="trial (one shear test per pour and normal stress)",
-           ylabel="objective  0.5 sum r^2 / s^2", title="objective")
-    a1.legend()
-    for n in fit.names:
-        a2.plot(trial, [r[n] for r in rows], "o-", label=n)
-    a2.set(xlabel="trial", ylabel="parameter value", yscale="log", title="parameters")
-    a2.legend()
+    plot_history(a1, a2, fit, "trial (one shear test per pour and normal stress)")
     s = np.linspace(0.0, 1.05 * float(sig.max()), 50)
     a3.plot(s / 1e3, target.at(s) / 1e3, "k-", lw=2,
             label=f"target: c = {target.cohesion_Pa:.0f} Pa, phi = {target.friction_angle_deg:.1f} deg")

@@ -18,7 +18,7 @@ from jaxregolith.calibrate.dem_torque import Evaluation, TorqueFit, fitted_mater
 from jaxregolith.io.materials import write_materials
 from jaxregolith.scenes.workflow import git_commit, json_default
 
-__all__ = ["curve_stats", "write_calibration_outputs", "calibrate_to_curve"]
+__all__ = ["curve_stats", "write_calibration_outputs", "calibrate_to_curve", "plot_history"]
 
 
 def curve_stats(ev: Evaluation) -> dict:
@@ -107,14 +107,10 @@ def _write_curves(path: Path, fit: TorqueFit, validation: Evaluation) -> None:
             w.writerow([repr(float(v)) for v in row])
 
 
-def _plot(path: Path, fit: TorqueFit, validation: Evaluation) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def plot_history(a1, a2, fit: TorqueFit, trial_label: str) -> None:
+    """A fit's objective per trial (accepted and rejected) on ``a1``, its parameters on
+    ``a2`` (the torque and the shear calibrations' first two panels)."""
     rows = fit.log.rows
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(14, 4), constrained_layout=True)
     trial = [r["trial"] for r in rows]
     ok = [bool(r["accepted"]) for r in rows]
     obj = [r["objective"] for r in rows]
@@ -123,13 +119,22 @@ def _plot(path: Path, fit: TorqueFit, validation: Evaluation) -> None:
                 label="accepted")
     a1.semilogy([t for t, k in zip(trial, ok) if not k], [o for o, k in zip(obj, ok) if not k],
                 "x", label="rejected")
-    a1.set(xlabel="trial (one DEM run per pour)", ylabel="objective  0.5 sum r^2 / s^2",
-           title="objective")
+    a1.set(xlabel=trial_label, ylabel="objective  0.5 sum r^2 / s^2", title="objective")
     a1.legend()
     for n in fit.names:
         a2.plot(trial, [r[n] for r in rows], "o-", label=n)
     a2.set(xlabel="trial", ylabel="parameter value", yscale="log", title="parameters")
     a2.legend()
+
+
+def _plot(path: Path, fit: TorqueFit, validation: Evaluation) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(14, 4), constrained_layout=True)
+    plot_history(a1, a2, fit, "trial (one DEM run per pour)")
     th = fit.final.rotation_deg
     a3.plot(th, fit.target, "k-", lw=2, label="target")
     a3.plot(th, fit.start.mean, "--", label="start (fit pours' mean)")
