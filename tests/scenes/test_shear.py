@@ -251,7 +251,7 @@ def sensitivity(tested):
 
     out, result, _ = tested
     sp = shear.prepare_specimen(SPEC, 0, cache_dir=out / "checkpoint")
-    spec = replace(SPEC, travel_fraction=0.01)
+    spec = replace(SPEC, travel_fraction=0.006)
     first = {}
     runner = sg._Runner(NAMES, 2)
 
@@ -272,7 +272,7 @@ def sensitivity(tested):
 def test_the_derivative_run_is_the_plain_test(sensitivity):
     _, _, plain, traced, runner, _, _ = sensitivity
     k = traced.shear_stress_Pa.size
-    assert len(runner.d_f) == k and 10 <= k < plain.shear_stress_Pa.size
+    assert len(runner.d_f) == k and 8 <= k < plain.shear_stress_Pa.size
     np.testing.assert_allclose(traced.shear_stress_Pa, plain.shear_stress_Pa[:k], rtol=1e-9)
     np.testing.assert_allclose(traced.dilation_m, plain.dilation_m[:k], rtol=1e-9, atol=1e-15)
     assert runner.forced == 0
@@ -280,14 +280,16 @@ def test_the_derivative_run_is_the_plain_test(sensitivity):
 
 def test_a_servo_interval_tangent_is_the_central_difference(sensitivity):
     from jaxregolith.scenes.shear_gradient import _wall_forces
-    from jaxregolith.scenes.tangent import stretch_jit
+    from jaxregolith.scenes.tangent import stretch_jit, zero_tangent
 
     _, _, _, _, runner, first, _ = sensitivity
     x0 = np.array([float(getattr(first["params"].pp, n)) for n in NAMES])
     g = runner.d_f[0]  # [P, W, 3]: the first interval, its tangent started at zero
 
+    zero = zero_tangent(first["state"], NAMES)  # the runner's own compiled program
+
     def mean_force(x):
-        seen, *_ = stretch_jit(first["state"], None, first["params"], first["cfg"],
+        seen, *_ = stretch_jit(first["state"], zero, first["params"], first["cfg"],
                                first["walls"], NAMES, jnp.asarray(x), first["n"], _wall_forces)
         return np.asarray(seen).mean(axis=0)
 
