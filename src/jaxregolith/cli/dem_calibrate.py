@@ -110,7 +110,9 @@ def _counts(args) -> None:
             raise CLIError(f"{opt} {v}: must be >= {lo}")
 
 
-def _progress(args, names):
+def _run_with_bar(args, names, calibrate) -> dict:
+    """``calibrate(progress=...)`` with a progress bar over the trials (unless --no-progress);
+    the fitted values printed; the summary."""
     bar = None if args.no_progress else tqdm(total=args.max_iterations + 1, unit="trial",
                                              desc="dem calibrate")
 
@@ -120,13 +122,21 @@ def _progress(args, names):
             bar.set_postfix(objective=f"{row['objective']:.3g}",
                             **{n: f"{row[n]:.3g}" for n in names})
 
-    return bar, tell
-
-
-def _print_fitted(summary) -> None:
+    try:
+        summary = calibrate(progress=tell)
+    finally:
+        if bar is not None:
+            bar.close()
     se = summary["std_errors"] or {}
     for n, v in summary["fitted"].items():
         print(f"{n} = {v:.4g}" + (f" +- {se[n]:.2g}" if n in se else " (no standard error)"))
+    return summary
+
+
+def _check_start(x0, names) -> None:
+    if any(v <= 0 for v in x0):
+        raise CLIError(f"--fit {','.join(names)}: the start values {x0} must be positive (the "
+                       "fit works in their logarithm); set them with --materials or the options")
 
 
 def _calibrate(args) -> int:
@@ -164,22 +174,13 @@ def _calibrate(args) -> int:
     if inside.sum() < 2:
         raise CLIError(f"--curve {args.curve}: fewer than two of its points lie in the dig's "
                        f"-{alpha:g} to {alpha:g} deg; give --entry-angle of the curve's test")
-    x0 = dt.start_values(scene.materials, names)
-    if any(v <= 0 for v in x0):
-        raise CLIError(f"--fit {args.fit}: the start values {x0} must be positive (the fit "
-                       "works in their logarithm); set them with --materials or the options")
+    _check_start(dt.start_values(scene.materials, names), names)
     seeds = [args.seed + k for k in range(args.replicates)]
     val_seeds = [args.seed + 1000 + k for k in range(args.validation_replicates)]
-    bar, tell = _progress(args, names)
-    try:
-        summary = dem_torque_files.calibrate_to_curve(
-            scene=scene, curve=curve, names=names, seeds=seeds, validation_seeds=val_seeds,
-            out=out, max_iterations=args.max_iterations, command=" ".join(sys.argv),
-            progress=tell)
-    finally:
-        if bar is not None:
-            bar.close()
-    _print_fitted(summary)
+    summary = _run_with_bar(args, names, lambda progress: dem_torque_files.calibrate_to_curve(
+        scene=scene, curve=curve, names=names, seeds=seeds, validation_seeds=val_seeds,
+        out=out, max_iterations=args.max_iterations, command=" ".join(sys.argv),
+        progress=progress))
     a = summary["achieved"]
     print(f"fresh pours: peak {a['peak_torque_Nm']:.3g} +- {a['peak_torque_Nm_std']:.2g} N m "
           f"(target {summary['target']['peak_torque_Nm']:.3g}), rms gap {a['rms_gap_Nm']:.3g} "
@@ -207,21 +208,12 @@ def _calibrate_shear(args) -> int:
     materials = materials_from_args(args, args.scale)
     spec = box_spec(args, scale=args.scale, bulk_density=density, materials=materials,
                     seed=args.seed)
-    x0 = [materials.particle_contact(n) for n in names]
-    if any(v <= 0 for v in x0):
-        raise CLIError(f"--fit {','.join(names)}: the start values {x0} must be positive (the "
-                       "fit works in their logarithm); set them with --materials or the options")
+    _check_start([materials.particle_contact(n) for n in names], names)
     out = check_output_dir(args.out)
-    bar, tell = _progress(args, names)
-    try:
-        summary = dem_shear_files.calibrate_to_envelope(
-            spec=spec, target=target, names=names, replicates=args.replicates,
-            validation_replicates=args.validation_replicates, out=out,
-            max_iterations=args.max_iterations, command=" ".join(sys.argv), progress=tell)
-    finally:
-        if bar is not None:
-            bar.close()
-    _print_fitted(summary)
+    summary = _run_with_bar(args, names, lambda progress: dem_shear_files.calibrate_to_envelope(
+        spec=spec, target=target, names=names, replicates=args.replicates,
+        validation_replicates=args.validation_replicates, out=out,
+        max_iterations=args.max_iterations, command=" ".join(sys.argv), progress=progress))
     a = summary["achieved"]
     print(f"fresh pours: c = {a['cohesion_Pa']:.0f} +- {a['cohesion_se_Pa']:.0f} Pa, phi = "
           f"{a['friction_angle_deg']:.1f} +- {a['friction_angle_se_deg']:.1f} deg (target "
