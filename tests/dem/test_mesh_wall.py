@@ -186,12 +186,21 @@ def test_slots_keep_their_triangle_while_in_reach():
     assert assign._cache_size() == 1  # one compile for every position and assignment
 
 
+def _fold(h=0.05):
+    """A V-shaped fold along y: two faces at +-45 degrees meeting at x = 0, z = 0; a sphere at
+    (0, 0, 0.99 R sqrt 2) is just inside both faces, each touched inside (not on the crease)."""
+    v = np.array([[-h, -h, h], [-h, h, h], [0.0, -h, 0.0], [0.0, h, 0.0], [h, -h, h], [h, h, h]])
+    return v, np.array([[0, 2, 3], [0, 3, 1], [2, 4, 5], [2, 5, 3]])
+
+
 def test_slot_overflow_stops_the_run_with_what_to_do():
-    v, f = _square()
+    # a sphere touching two faces inside them (on a flat mesh's shared edge, which face has it
+    # is a matter of round-off)
+    v, f = _fold()
     wall = mesh_wall(v, f, radius_max=R, n_slots=1, material="floor")
     params = dem.table5_params(2900.0)
-    parts = dem.make_particles(jnp.array([[0.0, 0.0, 0.999 * R]]), radius=R)
-    box = dem.Box(lo=(-0.05, -0.05, -0.01), hi=(0.05, 0.05, 0.05), periodic=(False,) * 3)
+    parts = dem.make_particles(jnp.array([[0.0, 0.0, 0.99 * R * math.sqrt(2.0)]]), radius=R)
+    box = dem.Box(lo=(-0.1, -0.1, -0.05), hi=(0.1, 0.1, 0.1), periodic=(False,) * 3)
     cfg = dem.make_config(2e-7, box, parts.radius, params)
     st = dem.init_state(parts, params, cfg, (wall,))  # the priming step counts the need
     with pytest.raises(driver.SlotOverflowError, match="n_slots >= 2"):
@@ -244,10 +253,7 @@ def test_more_contacts_than_n_active_stops_the_run_and_the_compacted_law_is_exac
     """A sphere in a concave fold touches both faces: with n_active = 1 the run stops (never a
     silently missed contact); with n_active = 2 the forces equal those of the law over every
     slot (n_active = n_slots)."""
-    h = 0.05
-    # a V-shaped fold along y: two faces at +-45 degrees meeting at x = 0, z = 0
-    v = np.array([[-h, -h, h], [-h, h, h], [0.0, -h, 0.0], [0.0, h, 0.0], [h, -h, h], [h, h, h]])
-    f = np.array([[0, 2, 3], [0, 3, 1], [2, 4, 5], [2, 5, 3]])
+    v, f = _fold()
     params = dem.table5_params(2900.0)
     z = 0.99 * R * math.sqrt(2.0)  # just inside both faces
     parts = dem.make_particles(jnp.array([[0.0, 0.0, z]]), radius=R)
@@ -262,7 +268,12 @@ def test_more_contacts_than_n_active_stops_the_run_and_the_compacted_law_is_exac
                 driver._check_slot_overflow(st, (wall,))
             continue
         out[k] = dem.simulate(st, params, cfg, (wall,), n_steps=50, chunk=50)
-    np.testing.assert_array_equal(np.asarray(out[2].state.particles.pos),
-                                  np.asarray(out[8].state.particles.pos))
-    np.testing.assert_array_equal(out[2].outputs.wall_force, out[8].outputs.wall_force)
+    # the same law over fewer slots: equal to round-off. The two faces' forces may be summed in
+    # another order (the compiler's choice): their x parts, +-0.05 N, cancel to 1e-16 N either
+    # way and the sphere's x and y, zero by symmetry, are +-1e-22 m; a contact lost or counted
+    # twice would differ by the whole 0.05 N
+    pos2, pos8 = np.asarray(out[2].state.particles.pos), np.asarray(out[8].state.particles.pos)
+    np.testing.assert_allclose(pos2, pos8, rtol=0, atol=4 * np.spacing(np.abs(pos8).max()))
+    f2, f8 = np.asarray(out[2].outputs.wall_force), np.asarray(out[8].outputs.wall_force)
+    np.testing.assert_allclose(f2, f8, rtol=0, atol=1e-13 * np.abs(f8).max())
     assert out[2].outputs.wall_force[0, 0, 2] < 0  # pushed up by both faces: the fold is pushed down

@@ -19,7 +19,9 @@ from jaxregolith.cli import main
 from jaxregolith.errors import InputError
 from jaxregolith.io.materials import read_materials
 
-pytestmark = pytest.mark.xdist_group("dem-calibrate")
+# the tiny dig's group (tests/scenes/test_excavation_tiny.py): this module's dig test reads the
+# same shared sweep, which a worker of its own would wait for while the other computes it
+pytestmark = pytest.mark.xdist_group("tiny-dig")
 
 NAMES = ("surface_energy",)
 #: The fit loop's test problem: a curve of M angles from R pours, T_rj = A_j x^B (1 + E_rj),
