@@ -12,18 +12,14 @@ is over every pour's own fit.
 
 from __future__ import annotations
 
-import csv
 import json
-import re
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from jaxregolith._data import data_dir
-from jaxregolith.scenes.mohr_coulomb import fit_envelope
 from jaxregolith.scenes.penetration_files import table4
-from jaxregolith.scenes.shear_files import table3
+from jaxregolith.scenes.shear_files import group_continuations, pooled_summary, table3
 
 
 def _pm(summary, key, fmt):
@@ -35,55 +31,12 @@ def _pm(summary, key, fmt):
     return txt
 
 
-def _envelope_rows(folder):
-    with open(folder / "envelope.csv") as fh:
-        return list(csv.DictReader(line for line in fh if not line.startswith("#")))
-
-
-def pooled_summary(folders):
-    """One test's summary from several folders of the same command and seeds that follow
-    each other: the envelopes refitted through every pour's points, the spread over every
-    pour's own fit, the cost summed."""
-    sums = [json.loads((f / "summary.json").read_text()) for f in folders]
-    if len(folders) == 1:
-        return sums[0]
-    seeds = [s for summ in sums for s in summ["seeds"]]
-    if len(set(seeds)) != len(seeds):
-        raise SystemExit(f"{[f.name for f in folders]}: the same seed twice ({seeds})")
-    points = {}  # seed -> [(normal stress, peak, residual)]
-    for f, summ in zip(folders, sums):
-        for row in _envelope_rows(f):
-            seed = summ["seeds"][int(row["replicate"])]
-            points.setdefault(seed, []).append(
-                (float(row["normal_stress_Pa"]), float(row["peak_shear_stress_Pa"]),
-                 float(row["residual_shear_stress_Pa"])))
-    allp = np.array([p for pts in points.values() for p in pts])
-    peak, resid = fit_envelope(allp[:, 0], allp[:, 1]), fit_envelope(allp[:, 0], allp[:, 2])
-    out = {**peak.as_dict(), **resid.as_dict("residual_")}
-    for key, idx in (("cohesion_Pa", 1), ("friction_angle_deg", 1)):
-        own = [getattr(fit_envelope(np.array(p)[:, 0], np.array(p)[:, idx]), key)
-               for p in points.values()]
-        out[f"{key}_std"] = float(np.std(own, ddof=1))
-    out.update(replicates=len(points), bond_numbers=sums[0]["bond_numbers"],
-               inertial_number_max=max(s["inertial_number_max"] for s in sums),
-               particles=sums[0]["particles"], wall_s=sum(s["wall_s"] for s in sums))
-    return out
-
-
-def _groups(folders):
-    """Folders by test: ``X``, ``X_s1``, ``X_s3``... are one test."""
-    groups = {}
-    for f in folders:
-        groups.setdefault(re.sub(r"_s\d+$", "", f.name), []).append(f)
-    return groups
-
-
 def shear_rows(folders):
     t3 = {r["state"]: r for r in table3()}
     print("| test | replicates | c [Pa] | φ [deg] | R² | residual c [Pa] | residual φ [deg] | "
           "Bo at the lowest σ | I max | particles | one core [min] | Table 3 |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, group in _groups(folders).items():
+    for name, group in group_continuations(folders).items():
         s = pooled_summary(group)
         state = name.removeprefix("shear_").split("_")[0]
         ref = t3.get(state)

@@ -30,7 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from jaxregolith._data import data_dir
 from jaxregolith.scenes.mohr_coulomb import fit_envelope
-from jaxregolith.scenes.shear_files import table3
+from jaxregolith.scenes.shear_files import group_continuations, pooled_summary, read_envelope_rows, table3
 from jaxregolith.scenes.penetration_files import table4
 
 QUICK = os.environ.get("JAXREGOLITH_QUICK", "0") == "1"
@@ -40,7 +40,9 @@ def rows(path):
     with open(path) as fh:
         return list(csv.DictReader(line for line in fh if not line.startswith("#")))
 
-shear = {p.name.removeprefix("shear_"): p for p in sorted(lab.glob("shear_*")) if (p / "summary.json").is_file()}
+# a test continued with more pours in folders of its own (X_s1, X_s2: --seed 1, 2) is one test
+tests = group_continuations(p for p in sorted(lab.glob("shear_*")) if (p / "summary.json").is_file())
+shear = {name.removeprefix("shear_"): folders for name, folders in tests.items()}
 pen = {p.name.removeprefix("pen_"): p for p in sorted(lab.glob("pen_*")) if (p / "summary.json").is_file()}
 print("quick mode" if QUICK else "full mode", "- shear tests:", ", ".join(shear), "| penetration:", ", ".join(pen))"""),
     ("markdown", """## Shear stress against displacement
@@ -48,7 +50,7 @@ print("quick mode" if QUICK else "full mode", "- shear tests:", ", ".join(shear)
 JLU-6 medium (1350 kg/m3, Table 2), every replicate (one colour per normal stress). The
 normal stresses are the excavation's, 0.1-1.5 kPa (docs/virtual-lab.md says why)."""),
     ("code", """name = "medium" if "medium" in shear else next(iter(shear))
-curves = rows(shear[name] / "shear.csv")
+curves = rows(shear[name][0] / "shear.csv")
 fig, ax = plt.subplots(figsize=(6, 4))
 colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 sig_all = sorted({float(r["normal_stress_Pa"]) for r in curves})
@@ -64,18 +66,20 @@ print(len(curves), "records of", name)"""),
     ("markdown", """## Mohr-Coulomb envelopes against Table 3
 
 The peak shear stresses of every replicate at each normal stress, the fitted line with its
-standard errors, and Table 3's JLU-6 envelopes."""),
+standard errors (through every pour's points, the continuations' folders included), and Table
+3's JLU-6 envelopes."""),
     ("code", """t3 = {r["state"]: r for r in table3()}
 fig, ax = plt.subplots(figsize=(6, 4))
-print(f"{'DEM test':<22}{'c [Pa]':>14}{'phi [deg]':>14}{'R^2':>7}   Table 3 (c, phi)")
-for k, (name, path) in enumerate(shear.items()):
-    env = rows(path / "envelope.csv")
+print(f"{'DEM test':<22}{'pours':>6}{'c [Pa]':>14}{'phi [deg]':>14}{'R^2':>7}   Table 3 (c, phi)")
+for k, (name, folders) in enumerate(shear.items()):
+    env = [r for f in folders for r in read_envelope_rows(f)]
     s = np.array([float(r["normal_stress_Pa"]) for r in env])
     t = np.array([float(r["peak_shear_stress_Pa"]) for r in env])
     fit = fit_envelope(s, t)
+    pours = pooled_summary(folders).get("replicates", 1)
     state = name.split("_")[0]
     ref = t3.get(state)
-    print(f"{name:<22}{fit.cohesion_Pa:>8.0f} +- {fit.cohesion_se_Pa:<4.0f}{fit.friction_angle_deg:>8.1f} +- "
+    print(f"{name:<22}{pours:>6}{fit.cohesion_Pa:>8.0f} +- {fit.cohesion_se_Pa:<4.0f}{fit.friction_angle_deg:>8.1f} +- "
           f"{fit.friction_angle_se_deg:<4.1f}{fit.r2:>6.3f}   "
           + (f"{ref['cohesion_Pa']:.0f} Pa, {ref['friction_angle_deg']:.1f} deg" if ref else "-"))
     xs = np.linspace(0, 1.05 * s.max(), 20)

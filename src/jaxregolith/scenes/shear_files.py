@@ -11,6 +11,10 @@
 * ``summary.json``: the envelopes (``cohesion_Pa``, ``cohesion_se_Pa``, ``friction_angle_deg``,
   ``friction_angle_se_deg``, ``r2``; ``residual_*``), with ``*_mean`` and ``*_std`` over the
   replicates' own fits when there are several, and the run's provenance and materials.
+
+A test continued with more pours in a folder of its own (``X_s1``, ``X_s2`` made by the same
+command with ``--seed 1``, ``--seed 2`` after ``X``) is one test: :func:`group_continuations`
+finds them, :func:`pooled_summary` refits the envelopes through every pour's points.
 """
 
 from __future__ import annotations
@@ -18,14 +22,17 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from jaxregolith import __version__
+from jaxregolith.errors import InputError
 from jaxregolith.io import vtk
 from jaxregolith.params import read_table
+from jaxregolith.scenes.mohr_coulomb import fit_envelope
 from jaxregolith.scenes.shear import ShearResult, bond_number
 from jaxregolith.scenes.workflow import git_commit, json_default
 
@@ -174,3 +181,54 @@ def _plot(path, result: ShearResult):
     a2.set_title(f"Mohr-Coulomb envelope ({spec.scale} scale, {spec.bulk_density:g} kg/m3)")
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading tests back: a test continued in folders of its own is one test
+# ---------------------------------------------------------------------------------------------
+
+
+def read_envelope_rows(folder) -> list[dict]:
+    """``folder/envelope.csv``'s rows (strings, as csv gives them)."""
+    with open(Path(folder) / "envelope.csv") as fh:
+        return list(csv.DictReader(line for line in fh if not line.startswith("#")))
+
+
+def group_continuations(folders) -> dict:
+    """Folders by test, in their order: ``X``, ``X_s1``, ``X_s2``... are the test ``X``."""
+    groups = {}
+    for f in folders:
+        groups.setdefault(re.sub(r"_s\d+$", "", Path(f).name), []).append(Path(f))
+    return groups
+
+
+def pooled_summary(folders) -> dict:
+    """One test's summary from the folders of one command run with seeds that follow each
+    other: the envelopes refitted through every pour's points (as ``dem shear --replicates N``
+    fits them), ``cohesion_Pa_std`` and ``friction_angle_deg_std`` over every pour's own fit,
+    the cost summed. One folder: its own summary."""
+    sums = [json.loads((Path(f) / "summary.json").read_text()) for f in folders]
+    if len(sums) == 1:
+        return sums[0]
+    seeds = [s for summ in sums for s in summ["seeds"]]
+    if len(set(seeds)) != len(seeds):
+        raise InputError(f"{[Path(f).name for f in folders]}: the same seed twice ({seeds}); "
+                         "a continuation needs seeds no other folder used", parameter="folders")
+    points = {}  # seed -> [(normal stress, peak, residual)]
+    for f, summ in zip(folders, sums):
+        for row in read_envelope_rows(f):
+            points.setdefault(summ["seeds"][int(row["replicate"])], []).append(
+                (float(row["normal_stress_Pa"]), float(row["peak_shear_stress_Pa"]),
+                 float(row["residual_shear_stress_Pa"])))
+    allp = np.array([p for pts in points.values() for p in pts])
+    peak, resid = fit_envelope(allp[:, 0], allp[:, 1]), fit_envelope(allp[:, 0], allp[:, 2])
+    out = {**peak.as_dict(), **resid.as_dict("residual_")}
+    for key in ("cohesion_Pa", "friction_angle_deg"):
+        own = [getattr(fit_envelope(np.array(p)[:, 0], np.array(p)[:, 1]), key)
+               for p in points.values()]
+        out[f"{key}_std"] = float(np.std(own, ddof=1))
+    out.update(replicates=len(points), seeds=sorted(points), bond_numbers=sums[0]["bond_numbers"],
+               inertial_number_max=max(s["inertial_number_max"] for s in sums),
+               particles=sums[0]["particles"], wall_s=sum(s["wall_s"] for s in sums),
+               steps=sum(s["steps"] for s in sums))
+    return out
