@@ -24,7 +24,8 @@ analytic one. Replace `TOOL_FILE` with your own file (STL, OBJ, PLY) and its pos
 yours. What the engine does with a mesh (closest points, contact slots, edges and vertices) is in
 docs/mesh-tools.md.
 
-Set `JAXREGOLITH_QUICK=1` for a short run (the tests do): fewer degrees of rotation."""),
+Set `JAXREGOLITH_QUICK=1` for a short run (the tests do): fewer degrees of rotation, and the
+mesh tool digs the shipped bed as poured, without the relaxation."""),
     ("code", """import math, os, shutil, tempfile
 from pathlib import Path
 import jax
@@ -79,7 +80,7 @@ sweep_deg = 2.0 if QUICK else 30.0
 axis = (0.0, -1.0, 0.0)
 # the tool waits while the bed relaxes under the scene's gravity and density (as the analytic
 # dig's scene does before the scoop moves), then turns
-relax = scene.relax_time
+relax = 0.0 if QUICK else scene.relax_time  # quick mode: the shipped bed as poured
 motion = RigidMotion.make(pivot=shovel.pivot, axis=axis, angular_speed=omega, t_start=relax)
 params = ex.scene_params(scene, bed.particle_density)
 mesh_run = dig_with_mesh(bed, params, vertices, faces, motion,

@@ -22,15 +22,6 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 # default): the eager operations and small programs a test compiles are then compiled once for
 # the session, not once in each xdist worker and each subprocess.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-# The suite's time is mostly XLA compiling programs that then run a few hundred steps: without
-# LLVM's backend optimisation they compile in about 60 % of the time (tests/dem/test_integrate.py:
-# 151 -> 89 CPU-seconds, measured) and run somewhat slower, which these short runs do not feel.
-# The tests check what the programs compute, which the optimisation level leaves alone (no fast
-# math either way); speed is measured by benchmarks/, at XLA's default. Set XLA_FLAGS with
-# your own --xla_backend_optimization_level to test at another level.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                               + " --xla_backend_optimization_level=0").strip()
 
 import jax  # noqa: E402  (after the cache's environment variable)
 

@@ -124,11 +124,7 @@ SCRIPT = textwrap.dedent(r"""
 @pytest.fixture(scope="module")
 def result():
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    # the device count is set in the script (a user's --xla_force_host_platform_device_count
-    # would fight it); the other flags, the suite's optimisation level (conftest.py), are kept
-    flags = [f for f in env.get("XLA_FLAGS", "").split()
-             if not f.startswith("--xla_force_host_platform_device_count")]
-    env["XLA_FLAGS"] = " ".join(flags)
+    env.pop("XLA_FLAGS", None)
     proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
                           text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
