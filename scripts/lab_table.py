@@ -16,7 +16,6 @@ import json
 import sys
 from pathlib import Path
 
-
 from jaxregolith._data import data_dir
 from jaxregolith.scenes.penetration_files import table4
 from jaxregolith.scenes.shear_files import group_continuations, pooled_summary, table3

@@ -29,7 +29,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from jaxregolith._data import data_dir
-from jaxregolith.scenes.mohr_coulomb import fit_envelope
 from jaxregolith.scenes.shear_files import group_continuations, pooled_summary, read_envelope_rows, table3
 from jaxregolith.scenes.penetration_files import table4
 
@@ -75,16 +74,16 @@ for k, (name, folders) in enumerate(shear.items()):
     env = [r for f in folders for r in read_envelope_rows(f)]
     s = np.array([float(r["normal_stress_Pa"]) for r in env])
     t = np.array([float(r["peak_shear_stress_Pa"]) for r in env])
-    fit = fit_envelope(s, t)
-    pours = pooled_summary(folders).get("replicates", 1)
+    fit = pooled_summary(folders)  # the line through every pour's points (one folder: its own)
+    pours = fit.get("replicates", 1)
     state = name.split("_")[0]
     ref = t3.get(state)
-    print(f"{name:<22}{pours:>6}{fit.cohesion_Pa:>8.0f} +- {fit.cohesion_se_Pa:<4.0f}{fit.friction_angle_deg:>8.1f} +- "
-          f"{fit.friction_angle_se_deg:<4.1f}{fit.r2:>6.3f}   "
+    print(f"{name:<22}{pours:>6}{fit['cohesion_Pa']:>8.0f} +- {fit['cohesion_se_Pa']:<4.0f}{fit['friction_angle_deg']:>8.1f} +- "
+          f"{fit['friction_angle_se_deg']:<4.1f}{fit['r2']:>6.3f}   "
           + (f"{ref['cohesion_Pa']:.0f} Pa, {ref['friction_angle_deg']:.1f} deg" if ref else "-"))
     xs = np.linspace(0, 1.05 * s.max(), 20)
     ax.plot(s, t, "o", color=colors[k % len(colors)], ms=4)
-    ax.plot(xs, fit.cohesion_Pa + xs * math.tan(math.radians(fit.friction_angle_deg)),
+    ax.plot(xs, fit['cohesion_Pa'] + xs * math.tan(math.radians(fit['friction_angle_deg'])),
             color=colors[k % len(colors)], lw=1, label=f"DEM {name}")
 for state, ref in t3.items():
     ax.plot(xs, ref["cohesion_Pa"] + xs * math.tan(math.radians(ref["friction_angle_deg"])),
