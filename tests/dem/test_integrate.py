@@ -289,8 +289,10 @@ def test_wall_candidates_give_the_same_trajectory():
             assert np.all(np.isinf(room))
         else:  # the upper layers never came near the floor
             assert np.all(np.isfinite(room)) and np.all(room > 0)
-    # one more step: the room is the unlisted particles' gap minus how far they moved
-    _, out = dem.step(res.state, params, cfg, w)
+    # one more step: the room is the unlisted particles' gap minus how far they moved (the
+    # step compiled: run op by op it took half a minute)
+    step = jax.jit(dem.step, static_argnums=2)
+    _, out = step(res.state, params, cfg, w)
     p = res.state.particles
     m, _ = dem.mass_and_inertia(p.radius, params.density)
     v_half = np.asarray(p.vel) + 0.5 * cfg.dt * np.asarray(p.force) / np.asarray(m)[:, None]
@@ -302,7 +304,7 @@ def test_wall_candidates_give_the_same_trajectory():
     assert float(out.untested_room[0]) == pytest.approx(expected, rel=1e-9)
     # a slack too small for the motion is reported as negative room
     w_bad = (replace(w[0], slack=jnp.zeros(n)),)
-    _, out_bad = dem.step(res.state, params, cfg, w_bad)
+    _, out_bad = step(res.state, params, cfg, w_bad)
     assert float(out_bad.untested_room[0]) < 0
 
 
