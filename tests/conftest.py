@@ -23,6 +23,21 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 # the session, not once in each xdist worker and each subprocess.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
+# The engine compiles its own hot loops with XLA options of its own (jaxregolith._xla: the
+# classic loop emitter, no YNNPACK fusions); the tests' own programs -- gradients of rollouts,
+# check_grads' nested transforms, the analytic model -- get the same options here, for the
+# whole session and its subprocesses. Most of the suite's time is compiling (measured per test
+# with jax.monitoring: 63 % backend compile on the DEM, model and calibration tests), and the
+# classic emitter compiles faster: a compile-bound module (tests/dem/test_gradients.py) 176 ->
+# 133 s, a run-bound one (the tiny shear test) 231 -> 214 s, both on the loaded 2-core EPYC.
+# A user's XLA_FLAGS are kept; options already in them win.
+from jaxregolith._xla import CPU_OPTIONS  # noqa: E402  (imports jax: no backend started yet)
+
+_flags = os.environ.get("XLA_FLAGS", "")
+_extra = [f"--{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in CPU_OPTIONS.items()
+          if f"--{k}=" not in _flags]
+os.environ["XLA_FLAGS"] = " ".join([_flags, *_extra]).strip()
+
 import jax  # noqa: E402  (after the cache's environment variable)
 
 # One CPU device for the whole session, whichever test runs first: the command line asks for
