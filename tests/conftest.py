@@ -30,6 +30,8 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # with jax.monitoring: 63 % backend compile on the DEM, model and calibration tests), and the
 # classic emitter compiles faster: a compile-bound module (tests/dem/test_gradients.py) 176 ->
 # 133 s, a run-bound one (the tiny shear test) 231 -> 214 s, both on the loaded 2-core EPYC.
+# On the whole suite (clean clone, quiet machine) pytest took 957 s against 939-966 s without
+# them: the compile-bound tests gain, the long DEM fixtures beside them lost as much (unexplained).
 # A user's XLA_FLAGS are kept; options already in them win.
 from jaxregolith._xla import CPU_OPTIONS  # noqa: E402  (imports jax: no backend started yet)
 
