@@ -113,6 +113,34 @@ def test_frozen_pairs_excluded():
     assert all(mobile[a] or mobile[b] for a, b in listed)
 
 
+def test_per_pair_reach_equals_brute_force_and_lists_fewer():
+    """A polydisperse set with a per-pair margin lists exactly the pairs closer than
+    r_i + r_j + margin (a subset of the global cut-off's list), and a rebuild keeps it so."""
+    pos = _random(seed=2)
+    n = pos.shape[0]
+    rng = np.random.default_rng(3)
+    radius = rng.uniform(0.8e-3, 1.5e-3, n)            # 2 r_max + margin = CUT
+    margin = CUT - 2 * radius.max()
+    mobile = np.arange(n) % 4 != 0
+    pl = neighbors.allocate(pos, jnp.asarray(mobile), BOX, CUT, radius=jnp.asarray(radius),
+                            pair_margin=margin, blocks=2)
+    p = np.asarray(pos)
+    d = p[None, :, :] - p[:, None, :]
+    for k in range(2):
+        d[..., k] -= 0.02 * np.round(d[..., k] / 0.02)
+    close = np.sqrt(np.sum(d * d, -1)) < radius[:, None] + radius[None, :] + margin
+    close &= np.triu(np.ones_like(close), 1).astype(bool) & (mobile[:, None] | mobile[None, :])
+    want = {(int(a), int(b)) for a, b in zip(*np.nonzero(close))}
+    every = _brute(pos, mobile, BOX, CUT)
+    assert _listed(pl, n) == want and want < every and len(want) < 0.8 * len(every)
+    again = jax.jit(neighbors.rebuild, static_argnums=(3, 4),
+                    static_argnames=("pair_margin",))(
+        pl, pos, jnp.asarray(mobile), BOX, CUT, radius=jnp.asarray(radius), pair_margin=margin)
+    assert _listed(again, n) == want
+    with pytest.raises(Exception, match="radii"):
+        neighbors.count_pairs(pos, jnp.asarray(mobile), BOX, CUT, 8, None, margin)
+
+
 def test_overflow_is_flagged_not_silent():
     pos = _random()
     mobile = jnp.ones(pos.shape[0], bool)

@@ -53,7 +53,8 @@ class DEMConfig:
       box: :class:`Box`.
       cutoff: largest centre distance at which two particles interact [m]
         (2 R_max, plus the JKR range |delta_c| with cohesion).
-      skin: neighbour-list skin [m]; pairs closer than cutoff + skin are listed.
+      skin: neighbour-list skin [m]; pairs closer than cutoff + skin are listed (with
+        ``pair_range``: closer than r_i + r_j + pair_range + skin).
       features: :class:`Features` (which laws are traced).
       pair_blocks: how many blocks the pair list is laid out in, and the force loop run over
         (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated); 0: chosen
@@ -62,6 +63,12 @@ class DEMConfig:
         reach (:func:`neighbors.listed_walls`); False: every particle, every step.
       wall_range: largest gap at which a particle--wall contact acts [m] (the JKR range with
         cohesion, else 0); a wall's list holds the particles closer than skin + wall_range.
+      pair_range: largest gap at which a particle--particle contact acts [m] (the JKR range
+        with cohesion, else 0): a pair is listed closer than r_i + r_j + pair_range + skin, as
+        LIGGGHTS lists granular pairs, so that a polydisperse bed's list leaves out the pairs
+        only its largest spheres could close (cutoff + skin, which sizes the cells, is still
+        the farthest listed). None: every pair closer than cutoff + skin (one reach for all).
+        :func:`make_config` sets it.
       devices: how many of JAX's local devices share the particle--particle force loop
         (:func:`pair_shards`): each computes the forces of a contiguous share of the pair
         list's blocks and the sums are added over them (``jax.shard_map``, ``psum``); the
@@ -78,6 +85,7 @@ class DEMConfig:
     wall_lists: bool = True
     wall_range: float = 0.0
     devices: int = 1
+    pair_range: float | None = None
 
     def __post_init__(self):
         for name in ("dt", "cutoff", "skin"):
@@ -92,6 +100,12 @@ class DEMConfig:
                 and self.wall_range >= 0):
             raise InputError(f"wall_range = {self.wall_range!r} must be a finite number >= 0 [m]")
         object.__setattr__(self, "wall_range", float(self.wall_range))
+        if self.pair_range is not None:
+            if not (isinstance(self.pair_range, (int, float)) and math.isfinite(self.pair_range)
+                    and 0 <= self.pair_range < self.cutoff):
+                raise InputError(f"pair_range = {self.pair_range!r} must be a finite number in "
+                                 f"[0, cutoff = {self.cutoff:g}) [m], or None")
+            object.__setattr__(self, "pair_range", float(self.pair_range))
         object.__setattr__(self, "wall_lists", bool(self.wall_lists))
         if not (isinstance(self.devices, int) and self.devices >= 1):
             raise InputError(f"devices = {self.devices!r} must be an integer >= 1")
@@ -100,6 +114,12 @@ class DEMConfig:
     @property
     def list_cutoff(self) -> float:
         return self.cutoff + self.skin
+
+    @property
+    def pair_margin(self) -> float | None:
+        """What a listed pair's centres may be apart beyond r_i + r_j [m]: skin + pair_range
+        (None: the list uses :attr:`list_cutoff` for every pair)."""
+        return None if self.pair_range is None else self.skin + self.pair_range
 
     @property
     def wall_margin(self) -> float:
@@ -164,7 +184,7 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
                          f"{jax.local_device_count()} local devices")
     cfg = DEMConfig(dt=dt, box=box, cutoff=cutoff, skin=skin, features=features,
                     pair_blocks=pair_blocks, wall_lists=wall_lists, wall_range=wall_range,
-                    devices=devices)
+                    devices=devices, pair_range=cutoff - 2.0 * r_max)
     if check_dt:
         check_timestep(dt, params, radius)
     return cfg

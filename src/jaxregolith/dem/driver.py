@@ -89,8 +89,8 @@ def grow_lists(state: DEMState, new: DEMState, config: DEMConfig, walls=(),
                  for c, w in zip(state.pairs.wall_capacity, wneed))
     wargs = _wall_args(config, walls, state.particles,
                        t=float(state.step) * config.dt, wall_capacity=wcap)
-    if not any(wcap):
-        wargs = {}
+    if not any(wcap):  # no wall lists: only the pair list's own arguments
+        wargs = {k: wargs[k] for k in ("radius", "pair_margin")}
     # the blocks are chosen again for the grown capacity (a bed poured from a
     # sparse lattice started with a list of one block, and kept it)
     pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,

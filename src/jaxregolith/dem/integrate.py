@@ -74,7 +74,8 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
         neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin, walls, t),
         lambda pl: neighbors.rebuild(pl, x, p.mobile, config.box, config.list_cutoff,
                                      walls=walls, radius=p.radius, t=t,
-                                     wall_margin=config.wall_margin),
+                                     wall_margin=config.wall_margin,
+                                     pair_margin=config.pair_margin),
         lambda pl: pl,
         pairs,
     )
@@ -179,11 +180,13 @@ def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=())
 
 
 def _wall_args(config: DEMConfig, walls, particles, t=0.0, wall_capacity=None) -> dict:
-    """The wall-list arguments of :func:`neighbors.allocate` for this scene."""
+    """The list arguments of :func:`neighbors.allocate` for this scene: the radii and the
+    per-pair margin, and the walls' lists."""
+    base = dict(radius=particles.radius, pair_margin=config.pair_margin)
     if not config.wall_lists:
-        return {}
-    return dict(walls=tuple(walls), radius=particles.radius, t=t,
-                wall_margin=config.wall_margin, wall_capacity=wall_capacity)
+        return base
+    return dict(base, walls=tuple(walls), t=t, wall_margin=config.wall_margin,
+                wall_capacity=wall_capacity)
 
 
 def _prime(state: DEMState, params, config, walls):

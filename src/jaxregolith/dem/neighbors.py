@@ -11,7 +11,9 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   a sort, so the build costs O(N log N) for the sort and O(N) for the candidates (a half
   stencil of 14 cells x ``cell_capacity``); the candidates are compacted by binary searches on
   running counts, not ``jnp.nonzero`` (whose scatter over all candidates dominated).
-* Pairs: i < j with |x_j - x_i| < cut-off + skin, excluding pairs of two frozen particles;
+* Pairs: i < j with |x_j - x_i| < cut-off + skin (or, given the radii and a ``pair_margin``,
+  < r_i + r_j + pair_margin: the list of a polydisperse bed then leaves out the pairs that only
+  the largest spheres could close), excluding pairs of two frozen particles;
   sorted by (i, j); padding i = j = N. With ``blocks`` > 1 the list is laid out as that many
   equal sorted blocks, each with its share of the pairs and its padding (:func:`_block_layout`):
   the force loop then runs block by block, which is faster on a CPU (the working set of a block
@@ -46,6 +48,8 @@ import numpy as np
 from jaxregolith import _xla
 from jaxregolith.dem.boundaries import Box
 from jaxregolith.dem.capacity import DENSE_PAIRS_PER_PARTICLE
+from jaxregolith.dem.compact import compact_mask as _compact
+from jaxregolith.dem.compact import row_cumsum as _row_cumsum  # noqa: F401 (tested here)
 from jaxregolith.dem.state import PairList
 from jaxregolith.dem.wall_lists import build_wall_list, listed_walls, wall_lists
 from jaxregolith.errors import InputError
@@ -129,12 +133,19 @@ def _neighbour_cells(dims: tuple, periodic: tuple) -> np.ndarray:
     return np.where(ok, ids, n_cells).astype(np.int32)
 
 
-def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
+def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int,
+                radius=None, pair_margin: float | None = None):
     """Candidate mask [N, 14 C], candidate indices and the largest cell occupancy.
 
     Row i's candidates are the members of its cell with a larger index and all members of the
-    13 forward neighbour cells (half stencil); a pair (i, cand) may have cand < i.
+    13 forward neighbour cells (half stencil); a pair (i, cand) may have cand < i. A pair is
+    listed closer than ``list_cutoff``, or with ``radius`` and ``pair_margin`` closer than
+    r_i + r_j + ``pair_margin`` (which must not exceed ``list_cutoff``: the cells are sized by
+    it).
     """
+    per_pair = pair_margin is not None
+    if per_pair and radius is None:
+        raise InputError("the pair list needs the radii for a per-pair cut-off (pair_margin)")
     n = pos.shape[0]
     dims = cell_grid(box, list_cutoff)
     n_cells = math.prod(dims)
@@ -163,7 +174,12 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
         js = jnp.where(valid, cand, 0)
         dx = box.displacement(pos[r0:r1, None, :], pos[js])
         d2 = jnp.sum(dx * dx, axis=-1)
-        return valid & (d2 < list_cutoff**2) & (mobile[r0:r1, None] | mobile[js]), cand
+        if per_pair:
+            reach = jnp.minimum(radius[r0:r1, None] + radius[js] + pair_margin, list_cutoff)
+            near = d2 < reach * reach
+        else:
+            near = d2 < list_cutoff**2
+        return valid & near & (mobile[r0:r1, None] | mobile[js]), cand
 
     # in row blocks (independent, and each block's [R, 14 C] temporaries stay in cache: the
     # build was 17% faster with two blocks on the benchmark bed)
@@ -175,58 +191,11 @@ def _candidates(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
     return mask, cand, jnp.max(count).astype(jnp.int32)
 
 
-def count_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int):
+def count_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, radius=None,
+                pair_margin: float | None = None):
     """(number of pairs within the list cut-off, largest cell occupancy), int32 scalars."""
-    mask, _, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
+    mask, _, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity, radius, pair_margin)
     return jnp.sum(mask, dtype=jnp.int32), occ
-
-
-def _row_cumsum(x, block: int):
-    """Inclusive running sum along axis 1 of an int32 [N, B * block] array.
-
-    Unrolled in two levels (within each block of ``block`` columns, then over the block
-    totals): XLA's CPU ``cumsum`` is a reduce-window whose cost grows with the row length
-    (2.3 ms vs 0.8 ms for this at [10000, 84], the pair list's candidate rows).
-    """
-    n, c = x.shape
-    if block < 1 or c % block:
-        return jnp.cumsum(x, axis=1, dtype=jnp.int32)
-    y = x.reshape(n, c // block, block)
-    cols = [y[:, :, 0]]
-    for k in range(1, block):
-        cols.append(cols[-1] + y[:, :, k])
-    within = jnp.stack(cols, -1)  # inclusive within each block
-    tot = within[:, :, -1]
-    offs = [jnp.zeros_like(tot[:, 0])]
-    for k in range(1, c // block):
-        offs.append(offs[-1] + tot[:, k - 1])
-    return (within + jnp.stack(offs, -1)[:, :, None]).reshape(n, c)
-
-
-def _compact(mask, capacity: int, block: int = 0):
-    """Row-major positions of the first ``capacity`` True entries of ``mask`` [N, C].
-
-    Returns (row [capacity], flat index row * C + col [capacity], number of True entries).
-    Equivalent to ``jnp.nonzero(mask, size=capacity)`` but without its scatter over all N C
-    entries (~5x faster at N C = 2.4e6): slot k finds its row by a binary search on the row
-    counts and its column by a binary search on that row's running count. ``block`` (a divisor
-    of C, e.g. the cell capacity) selects the unrolled running count (:func:`_row_cumsum`).
-    """
-    n, c = mask.shape
-    within = _row_cumsum(mask.astype(jnp.int32), block)  # inclusive running count per row
-    cum = jnp.cumsum(within[:, -1], dtype=jnp.int32)  # inclusive row ends
-    k = jnp.arange(capacity, dtype=jnp.int32)
-    r = jnp.minimum(jnp.searchsorted(cum, k, side="right").astype(jnp.int32), n - 1)
-    rank = k - (cum[r] - within[r, -1]) + 1  # 1-based rank of slot k within row r
-    flat = within.reshape(-1)
-    lo = jnp.zeros_like(k)
-    hi = jnp.full_like(k, c - 1)
-    for _ in range(max(1, int(math.ceil(math.log2(max(c, 2)))))):
-        mid = (lo + hi) // 2
-        ge = flat[r * c + mid] >= rank
-        hi = jnp.where(ge, mid, hi)
-        lo = jnp.where(ge, lo, mid + 1)
-    return r, r * c + lo, cum[-1]
 
 
 def _key_dtype(n: int):
@@ -278,15 +247,17 @@ def _block_layout(i, j, needed, blocks: int, n: int):
 
 
 def build_pairs(pos, mobile, box: Box, list_cutoff: float, cell_capacity: int, capacity: int,
-                blocks: int = 1):
+                blocks: int = 1, radius=None, pair_margin: float | None = None):
     """Half pair list (i, j) [capacity] sorted by (i, j), padding N; plus needed and occupancy.
 
-    With ``blocks`` > 1 the list is laid out in that many sorted blocks (:func:`_block_layout`).
+    With ``blocks`` > 1 the list is laid out in that many sorted blocks (:func:`_block_layout`);
+    ``radius`` and ``pair_margin``: the per-pair cut-off (:func:`_candidates`).
     """
     n = pos.shape[0]
     if capacity % blocks:
         raise InputError(f"pair capacity {capacity} must be a multiple of blocks = {blocks}")
-    mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity)
+    mask, cand, occ = _candidates(pos, mobile, box, list_cutoff, cell_capacity, radius,
+                                  pair_margin)
     rows, flat_idx, needed = _compact(mask, capacity, cell_capacity)
     keep = jnp.arange(capacity, dtype=jnp.int32) < needed
     other = cand.reshape(-1)[flat_idx]
@@ -348,18 +319,21 @@ def remap_history(old_i, old_j, old_hist: tuple, new_i, new_j, n: int,
 def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity: int | None = None,
             cell_capacity: int | None = None, blocks: int | None = None, *, walls=(),
             radius=None, t=0.0, wall_margin: float = 0.0,
-            wall_capacity: tuple | None = None) -> PairList:
+            wall_capacity: tuple | None = None, pair_margin: float | None = None) -> PairList:
     """Rebuild the list at ``pos`` (jittable; capacities and blocks default to the current ones).
 
     Walls with a list (``wall_capacity`` > 0, default: the current capacities) get theirs
-    rebuilt at time ``t`` with gap margin ``wall_margin`` [m] (needs ``radius``).
+    rebuilt at time ``t`` with gap margin ``wall_margin`` [m] (needs ``radius``). With
+    ``pair_margin`` [m] (and ``radius``) pairs are listed closer than r_i + r_j + pair_margin
+    instead of ``list_cutoff`` (:attr:`~jaxregolith.dem.config.DEMConfig.pair_margin`).
     """
     n = pos.shape[0]
     capacity = pairs.capacity if capacity is None else capacity
     cell_capacity = pairs.cell_capacity if cell_capacity is None else cell_capacity
     blocks = pairs.blocks if blocks is None else blocks
     wall_capacity = pairs.wall_capacity if wall_capacity is None else tuple(wall_capacity)
-    i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity, blocks)
+    i, j, needed, occ = build_pairs(pos, mobile, box, list_cutoff, cell_capacity, capacity, blocks,
+                                    radius, pair_margin)
     tan, rol = remap_history(pairs.i, pairs.j, (pairs.tangential, pairs.rolling), i, j, n,
                              pairs.blocks)
     if any(wall_capacity) and radius is None:
@@ -399,10 +373,10 @@ def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float, walls=(),
     return out
 
 
-_count_jit = _xla.jit(count_pairs, static_argnums=(2, 3, 4))
+_count_jit = _xla.jit(count_pairs, static_argnums=(2, 3, 4, 6))
 _occ_jit = _xla.jit(cell_occupancy, static_argnums=(1, 2))
 _rebuild_jit = _xla.jit(rebuild, static_argnums=(3, 4, 5, 6, 7),
-                        static_argnames=("wall_margin", "wall_capacity"))
+                        static_argnames=("wall_margin", "wall_capacity", "pair_margin"))
 _wall_count_jit = _xla.jit(
     lambda walls, pos, radius, mobile, t, margin: tuple(
         build_wall_list(w, pos, radius, mobile, t, margin, 1)[1] for w in walls),
@@ -433,7 +407,7 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
              capacity: int | None = None, cell_capacity: int | None = None,
              growth: float = 1.25, blocks: int | None = None, walls=(), radius=None,
              t=0.0, wall_margin: float = 0.0, wall_capacity: tuple | None = None,
-             devices: int = 1) -> PairList:
+             devices: int = 1, pair_margin: float | None = None) -> PairList:
     """Allocate (not jitted) a pair list at ``pos`` with room to spare, carrying ``old``'s history.
 
     Capacities not given are measured at ``pos`` and multiplied by ``growth`` (jax-md's 1.25);
@@ -444,6 +418,9 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     force loop splits the pairs into (default: ``old``'s, else 1; ``"auto"``:
     :func:`auto_blocks` of the capacity, for ``devices`` sharing the force loop; see
     :func:`jaxregolith.dem.make_config`).
+
+    ``pair_margin`` (with ``radius``): pairs are listed closer than r_i + r_j + pair_margin
+    (:func:`rebuild`).
 
     ``walls``: the scene's walls; those :func:`listed_walls` picks get a list of the particles
     within ``wall_margin`` [m] of them at time ``t`` (needs ``radius``), with capacities
@@ -459,7 +436,8 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     if blocks is None:
         blocks = 1 if old is None else old.blocks
     if capacity is None:
-        cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity)
+        cnt, _ = _count_jit(pos, mobile, box, list_cutoff, cell_capacity,
+                            None if radius is None else jnp.asarray(radius, dtype), pair_margin)
         # at least a dense packing's pairs for the mobile particles: a bed poured from a sparse
         # lattice starts with almost none and would otherwise grow (and recompile) several times
         n_mobile = n if mobile is None else int(np.sum(np.asarray(mobile)))
@@ -505,4 +483,4 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
     return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity, blocks,
                         walls=walls, radius=None if radius is None else jnp.asarray(radius, dtype),
                         t=jnp.asarray(t, dtype), wall_margin=float(wall_margin),
-                        wall_capacity=wall_capacity)
+                        wall_capacity=wall_capacity, pair_margin=pair_margin)
