@@ -94,6 +94,13 @@ def test_ladder_rungs_and_the_dense_floor_of_a_measured_capacity():
         smaller = [r for r in rungs if r < cap]
         assert not smaller or smaller[-1] < 1.25 * max(need, 16)
     assert ladder_capacity(100) == 128 and ladder_capacity(103) == 181
+    # a doubling ladder without room (the excavation's per-stretch lists): the power of two
+    # that holds the size exactly
+    for size in (1, 64, 65, 600, 1024, 1025, 3000):
+        cap = ladder_capacity(size, growth=1.0, floor=8, per_doubling=1)
+        assert cap == max(8, 1 << (size - 1).bit_length())
+    with pytest.raises(ValueError, match="per_doubling"):
+        ladder_capacity(10, per_doubling=0)
     g = np.arange(4) * 0.01
     pos = jnp.asarray(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + 0.005)
     box = Box((0, 0, 0), (0.04, 0.04, 0.04), (True, True, True))

@@ -79,13 +79,19 @@ class WallLists:
     those within ``r + margin`` of z = 0. Every other particle gets its distance to that volume
     (or the floor) minus its radius as ``slack``; the engine reports whether one moved farther
     than its slack (``untested_room`` < 0), and then the stretch is redone from its start with
-    the margin doubled. Each stretch's list is padded to a rung of the engine's sqrt(2) ladder
-    (:func:`~jaxregolith.dem.capacity.ladder_capacity` of its size): one compile per rung a run
-    uses (a few), and a stretch redone with a wide margin does not leave every later stretch
-    testing that wide list (with one capacity for the whole run, grown and never shrunk, a
-    CPU-scale dig tested 3,040 particles against the scoop every step where its lists held 688 on
-    average).
+    the margin doubled. Each stretch's list is padded to the rung of a doubling ladder that
+    holds it (:func:`~jaxregolith.dem.capacity.ladder_capacity`, no growth room: a stretch's
+    list never grows): one compile per rung a run uses, and a stretch redone with a wide
+    margin does not leave every later stretch testing that wide list (with one capacity for the
+    whole run, grown and never shrunk, a CPU-scale dig tested 3,040 particles against the scoop
+    every step where its lists held 688 on average). The doubling ladder: the CPU-scale dig's
+    scoop list runs from ~150 to ~2,000 particles, eight rungs of the sqrt(2) ladder with
+    room x 1.25 (each a 6-8 s compile of the step), four or five of this one, for about the
+    same padding (x 1.44 against x 1.49 expected for sizes spread evenly on a log scale).
     """
+
+    #: Rungs of the lists' ladder per doubling of their length (1: 64, 128, 256, ...).
+    RUNGS_PER_DOUBLING = 1
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
         self.enabled = scene.wall_list_margin_d is not None
@@ -124,7 +130,9 @@ class WallLists:
         gaps = self._gaps(pos, th0, th1)
         ids = [np.nonzero(self.mobile & (g <= margin))[0] for g in gaps]
         for k, i in enumerate(ids):
-            self.capacity[k] = min(ladder_capacity(i.size), max(self.n, 1))
+            self.capacity[k] = min(ladder_capacity(i.size, growth=1.0,
+                                                   per_doubling=self.RUNGS_PER_DOUBLING),
+                                   max(self.n, 1))
         self.sizes.append(ids[1].size)
         ref = jnp.asarray(pos, self.dtype)
         return tuple(replace(w, candidates=self._padded(i, c), ref_pos=ref,
