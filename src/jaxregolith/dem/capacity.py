@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+from jaxregolith.errors import InputError
+
 __all__ = ["DENSE_PAIRS_PER_PARTICLE", "ladder_capacity"]
 
 #: Half pairs per particle within the list cutoff of a settled random packing (about six
@@ -24,7 +26,7 @@ def ladder_capacity(size: int, growth: float = 1.25, floor: int = 8, per_doublin
     (a doubling ladder): fewer rungs, so fewer compiles, for more padding.
     """
     if not (isinstance(per_doubling, int) and per_doubling >= 1):
-        raise ValueError(f"per_doubling = {per_doubling!r} must be an integer >= 1")
+        raise InputError(f"per_doubling = {per_doubling!r} must be an integer >= 1")
     need = growth * max(int(size), floor)
     k = max(math.ceil(per_doubling * math.log2(need / floor) - 1e-9), 0)
     return int(round(floor * 2.0 ** (k / per_doubling)))
