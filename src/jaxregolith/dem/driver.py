@@ -24,7 +24,7 @@ from jaxregolith.dem import neighbors
 from jaxregolith.dem.capacity import ladder_capacity
 from jaxregolith.dem.config import DEMConfig, check_timestep
 from jaxregolith.dem.forces import ACTIVE_OVERFLOW, StepOutput
-from jaxregolith.dem.integrate import _wall_args, rollout
+from jaxregolith.dem.integrate import _list_args, rollout
 from jaxregolith.dem.materials import DEMParams
 from jaxregolith.dem.state import OK, DEMState
 from jaxregolith.errors import InputError
@@ -87,17 +87,15 @@ def grow_lists(state: DEMState, new: DEMState, config: DEMConfig, walls=(),
                int(math.ceil(int(new.pairs.cell_needed) * growth)))
     wcap = tuple(max(c, ladder_capacity(w, growth, 32)) if c else 0
                  for c, w in zip(state.pairs.wall_capacity, wneed))
-    wargs = _wall_args(config, walls, state.particles,
+    largs = _list_args(config, walls if any(wcap) else None, state.particles,
                        t=float(state.step) * config.dt, wall_capacity=wcap)
-    if not any(wcap):  # no wall lists: only the pair list's own arguments
-        wargs = {k: wargs[k] for k in ("radius", "pair_margin")}
     # the blocks are chosen again for the grown capacity (a bed poured from a
     # sparse lattice started with a list of one block, and kept it)
     pairs = neighbors.allocate(state.particles.pos, state.particles.mobile,
                                config.box, config.list_cutoff, old=state.pairs,
                                capacity=cap, cell_capacity=ccap,
                                blocks=config.pair_blocks or "auto",
-                               devices=config.devices, **wargs)
+                               devices=config.devices, **largs)
     return replace(state, pairs=pairs)
 
 

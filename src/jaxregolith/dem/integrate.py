@@ -141,7 +141,7 @@ def init_state(particles: Particles, params: DEMParams, config: DEMConfig, walls
     pairs = neighbors.allocate(particles.pos, particles.mobile, config.box, config.list_cutoff,
                                capacity=pair_capacity, cell_capacity=cell_capacity,
                                blocks=config.pair_blocks or "auto", devices=config.devices,
-                               **_wall_args(config, walls, particles, wall_capacity=wall_capacity))
+                               **_list_args(config, walls, particles, wall_capacity=wall_capacity))
     n = particles.n
     dtype = particles.pos.dtype
     wt = tuple(jnp.zeros((3, n, w.n_slots), dtype) for w in walls)
@@ -166,7 +166,7 @@ def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=())
     t = float(state.step) * config.dt
     pairs = neighbors.allocate(p.pos, p.mobile, config.box, config.list_cutoff, old=state.pairs,
                                blocks=config.pair_blocks or "auto", devices=config.devices,
-                               **_wall_args(config, walls, p, t=t))
+                               **_list_args(config, walls, p, t=t))
     walls = tuple(walls)
     if len(state.wall_tangential) != len(walls):
         n = p.n
@@ -179,11 +179,12 @@ def reconfigure(state: DEMState, params: DEMParams, config: DEMConfig, walls=())
     return _prime_jit(replace(state, pairs=pairs), params, config, walls)
 
 
-def _wall_args(config: DEMConfig, walls, particles, t=0.0, wall_capacity=None) -> dict:
+def _list_args(config: DEMConfig, walls, particles, t=0.0, wall_capacity=None) -> dict:
     """The list arguments of :func:`neighbors.allocate` for this scene: the radii and the
-    per-pair margin, and the walls' lists."""
+    per-pair margin, and the walls' lists (none with ``walls`` None or ``config.wall_lists``
+    off)."""
     base = dict(radius=particles.radius, pair_margin=config.pair_margin)
-    if not config.wall_lists:
+    if walls is None or not config.wall_lists:
         return base
     return dict(base, walls=tuple(walls), t=t, wall_margin=config.wall_margin,
                 wall_capacity=wall_capacity)
