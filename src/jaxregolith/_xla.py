@@ -20,17 +20,29 @@ The options are set per compilation (``compiler_options``), never through the pr
 * :func:`jit` is ``jax.jit`` with those options, built on first use (the backend is only known
   then). Use ``jax.jit(f, compiler_options=jaxregolith.dem.compiler_options())`` for your own
   jitted functions around the engine (e.g. a gradient of a rollout).
+
+:func:`enable_compile_cache` turns on JAX's persistent compilation cache (the command line does,
+and so do its Dask workers): a DEM step takes 6-8 s to compile on the 2-core CPU and the CPU dig
+compiles one per rung of its scoop list, ~40 s of a 5-minute run; a second run of a scene of the
+same shapes (the same bed, a replicate, a study's next case on the same worker) loads them.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import sys
+from pathlib import Path
 
 import jax
 from jaxregolith.errors import InputError
 
-__all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_cores"]
+__all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_cores",
+           "compile_cache_dir", "enable_compile_cache", "COMPILE_CACHE_MAX_BYTES"]
+
+#: The persistent compilation cache's size limit (JAX evicts the least recently used entries
+#: beyond it); a CPU-scale dig writes ~5 step executables of a few MB each.
+COMPILE_CACHE_MAX_BYTES = 2 << 30
 
 #: Options applied on the CPU backend.
 CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False}
@@ -128,3 +140,42 @@ def cpu_devices(n: int | None = None) -> int:
         return len(jax.devices("cpu"))
     except RuntimeError:  # no CPU backend
         return 0
+
+
+def compile_cache_dir() -> Path | None:
+    """Where :func:`enable_compile_cache` keeps compiled programs: ``JAXREGOLITH_COMPILE_CACHE``
+    (a folder; ``0``, ``off`` or ``none``: no cache), else ``$XDG_CACHE_HOME/jaxregolith/xla``
+    (``~/.cache/jaxregolith/xla``)."""
+    env = os.environ.get("JAXREGOLITH_COMPILE_CACHE", "").strip()
+    if env.lower() in ("0", "off", "none", "false"):
+        return None
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME", "").strip() or Path.home() / ".cache"
+    return Path(base) / "jaxregolith" / "xla"
+
+
+def enable_compile_cache(path: Path | str | None = ..., *, min_compile_s: float = 1.0):
+    """Turn on JAX's persistent compilation cache in ``path`` (default :func:`compile_cache_dir`;
+    None: leave it off) for programs that took at least ``min_compile_s`` to compile. Returns
+    the folder used, or None. A folder that cannot be made leaves the cache off with a one-line
+    note on stderr (the run goes on, compiling as without a cache). Called with the default
+    where JAX already has a cache folder (``JAX_COMPILATION_CACHE_DIR``, or set in the
+    process), it keeps that one and its settings."""
+    if path is ...:
+        if jax.config.jax_compilation_cache_dir:
+            return Path(jax.config.jax_compilation_cache_dir)
+        path = compile_cache_dir()
+    if path is None:
+        return None
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"jaxregolith: compile cache off: cannot create {path} ({exc.strerror}); set "
+              "JAXREGOLITH_COMPILE_CACHE to a writable folder, or to 0", file=sys.stderr)
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_s))
+    jax.config.update("jax_compilation_cache_max_size", COMPILE_CACHE_MAX_BYTES)
+    return path

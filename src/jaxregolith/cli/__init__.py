@@ -27,7 +27,7 @@ import threading
 import jax
 
 from jaxregolith import __version__
-from jaxregolith._xla import cpu_devices
+from jaxregolith._xla import cpu_devices, enable_compile_cache
 from jaxregolith.cli import calibrate, dem, predict, sweep
 from jaxregolith.cli._common import CLIError, OneLineParser
 from jaxregolith.dem.driver import DEMDivergenceError, SlotOverflowError
@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         jax.config.update("jax_enable_x64", True)
         cpu_devices()
+        enable_compile_cache()
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

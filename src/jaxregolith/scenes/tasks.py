@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from tqdm.auto import tqdm
 
-from jaxregolith._xla import usable_cores
+from jaxregolith._xla import enable_compile_cache, usable_cores
 from jaxregolith.errors import InputError
 
 __all__ = ["run_tasks", "run_or_raise", "TaskFailure", "TasksFailed", "cpu_sets",
@@ -93,12 +93,16 @@ def pin_process(cpus: set[int]) -> None:
             pass
 
 
-def _with_parents_floats(fn, x64: bool, args):
-    """``fn(*args)`` in a worker with the submitting process's float64 setting (a cluster's
-    workers are not started by it)."""
+def _with_parents_config(fn, x64: bool, cache_dir, args):
+    """``fn(*args)`` in a worker with the submitting process's float64 setting and compilation
+    cache folder (a cluster's workers are not started by it; a worker with its own cache folder
+    keeps it)."""
     import jax
 
     jax.config.update("jax_enable_x64", x64)
+    if cache_dir is not None and jax.config.jax_compilation_cache_dir is None:
+        enable_compile_cache(cache_dir, min_compile_s=jax.config.
+                             jax_persistent_cache_min_compile_time_secs)
     return fn(*args)
 
 
@@ -184,8 +188,9 @@ def _distributed(fn, tasks, scheduler, sets, retries, bar):
             from jaxregolith.scenes._dask_worker import PinnedJaxWorker
 
             client.register_plugin(PinnedJaxWorker(sets))
-        x64 = bool(jax.config.jax_enable_x64)
-        futures = {client.submit(_with_parents_floats, fn, x64, args, key=f"jaxregolith-{key}",
+        x64, cache_dir = bool(jax.config.jax_enable_x64), jax.config.jax_compilation_cache_dir
+        futures = {client.submit(_with_parents_config, fn, x64, cache_dir, args,
+                                 key=f"jaxregolith-{key}",
                                  retries=retries, pure=False): key for key, args in tasks.items()}
         results, failures = {}, {}
         for fut in as_completed(futures):
