@@ -95,6 +95,13 @@ SCRIPT = textwrap.dedent(r"""
     default_prefix = I.PREFIX_MIN_SLOTS
     I.PREFIX_MIN_SLOTS = 0
     st_small, r2s = run(c2, pair_capacity=40)
+    # the next chunk runs the step the redone chunk compiled (the grown list is placed on the
+    # shardings the step gives it, not on the one device its rebuild made it on): it compiles
+    # only for a list that grows again
+    from jaxregolith.dem.driver import rollout_jit
+    compiled = rollout_jit._cache_size()
+    more = dem.simulate(r2s.state, params, c2, walls, 300, chunk=300)
+    out["compiles_after_growth"] = [rollout_jit._cache_size() - compiled, more.reallocations]
     I.PREFIX_MIN_SLOTS = default_prefix
     out["grown"] = diff(r1, r2s)
     out["grown_reallocations"] = r2s.reallocations
@@ -163,6 +170,8 @@ def test_overflow_on_two_devices_is_grown_and_gives_the_same_run(result):
     small, grown = result["grown_capacity"]
     assert small == 40 and grown > 40 and grown % 2 == 0
     _assert_same(result["grown"])
+    compiles, regrown = result["compiles_after_growth"]
+    assert compiles == regrown
 
 
 def test_gradients_through_two_devices_equal_one_device(result):

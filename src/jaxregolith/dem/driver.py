@@ -75,18 +75,26 @@ class SimulationResult(NamedTuple):
 
 def grow_lists(state: DEMState, new: DEMState, config: DEMConfig, walls=(),
                growth: float = 1.25) -> DEMState:
-    """``state`` with its pair, cell and wall lists reallocated to hold what the run from it to
-    ``new`` (which overflowed) needed, x ``growth``; the contact histories carried over. The
-    run is then redone from the returned state (:func:`simulate` does so for every chunk)."""
+    """``state`` with the pair, cell and wall lists that overflowed in the run from it to
+    ``new`` reallocated to hold what it needed, x ``growth`` (the others keep their length);
+    the contact histories carried over. The run is then redone from the returned state
+    (:func:`simulate` does so for every chunk)."""
+    old = state.pairs
     wneed = [int(x) for x in new.pairs.wall_needed]
-    # to the rung of the ladder that holds need x growth: a list that keeps growing
-    # (a settling pour) recompiles the step for a few rungs, not for every need
-    cap = max(state.pairs.capacity,
-              ladder_capacity(int(new.pairs.needed), growth, 16))
-    ccap = max(state.pairs.cell_capacity,
-               int(math.ceil(int(new.pairs.cell_needed) * growth)))
-    wcap = tuple(max(c, ladder_capacity(w, growth, 32)) if c else 0
-                 for c, w in zip(state.pairs.wall_capacity, wneed))
+    # Only a list that overflowed grows (a pair list regrown to its need x growth because the
+    # scoop's list overflowed made a CPU-scale dig's step 28 % longer), to the rung of the
+    # ladder that holds need x growth: a list that keeps growing (a settling pour, the soil
+    # filling a scoop) recompiles the step for a few rungs, not for every need. Wall lists
+    # take a doubling ladder: a scoop's list grows ~8x over a dig, and each rung is a compile
+    # of the step and a redone chunk.
+    need, cneed = int(new.pairs.needed), int(new.pairs.cell_needed)
+    cap = old.capacity if need <= old.capacity else max(
+        old.capacity, ladder_capacity(need, growth, 16))
+    ccap = old.cell_capacity if cneed <= old.cell_capacity else max(
+        old.cell_capacity, int(math.ceil(cneed * growth)))
+    wcap = tuple(c if (not c or w <= c) else max(c, ladder_capacity(w, growth, 32,
+                                                                   per_doubling=1))
+                 for c, w in zip(old.wall_capacity, wneed))
     largs = _list_args(config, walls if any(wcap) else None, state.particles,
                        t=float(state.step) * config.dt, wall_capacity=wcap)
     # the blocks are chosen again for the grown capacity (a bed poured from a
@@ -96,7 +104,32 @@ def grow_lists(state: DEMState, new: DEMState, config: DEMConfig, walls=(),
                                capacity=cap, cell_capacity=ccap,
                                blocks=config.pair_blocks or "auto",
                                devices=config.devices, **largs)
-    return replace(state, pairs=pairs)
+    # the redone chunk starts from arrays placed as the step gives them back (``new`` came out
+    # of it), so that the chunk after it runs the same compiled step
+    return _placed_like(replace(state, pairs=pairs), new)
+
+
+def _placed_like(new, like):
+    """``new``'s arrays on the shardings of ``like``'s (the same pytree but for its lists'
+    lengths). The lists a rebuild allocates come out on one device, the step gives them back
+    shared over the pair axis, and a step compiled for the one is compiled again for the other
+    (the CPU-scale dig compiled its step twice for every growth of the scoop's list, ~6 s a
+    compile)."""
+    old = like
+    new_leaves, treedef = jax.tree.flatten(new)
+    old_leaves = jax.tree.leaves(old)
+    if len(old_leaves) != len(new_leaves):
+        return new
+    out = []
+    for a, b in zip(new_leaves, old_leaves):
+        sharding = getattr(b, "sharding", None)
+        if isinstance(a, jax.Array) and sharding is not None and a.ndim == b.ndim:
+            try:
+                a = jax.device_put(a, sharding)
+            except ValueError:  # a length the sharding cannot divide: left where it is
+                pass
+        out.append(a)
+    return jax.tree.unflatten(treedef, out)
 
 
 def simulate(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), n_steps: int = 1,
