@@ -69,12 +69,22 @@ def test_floor_list_holds_the_near_layer_and_reproduces_the_full_run():
 
 def test_too_small_wall_list_is_grown_and_gives_the_same_trajectory():
     parts, params, cfg, walls = _scene((dem.floor(0.0),))
-    st, small = _run(parts, params, cfg, walls, True, wall_capacity=(2,))
-    assert st.pairs.wall_capacity == (2,) and bool(st.pairs.overflow)
     _, full = _run(parts, params, cfg, walls, False)
+    # a pair list that holds the run's pairs exactly, without the room x 1.25 a grown one gets
+    pair_need = int(full.state.pairs.needed)
+    exact = dict(CAP, pair_capacity=pair_need)
+    st = dem.init_state(parts, params, cfg, walls, **exact, wall_capacity=(2,))
+    small = dem.simulate(st, params, cfg, walls, STEPS, chunk=STEPS)
+    assert st.pairs.wall_capacity == (2,) and bool(st.pairs.overflow)
     assert small.reallocations >= 1
     (cap,) = small.state.pairs.wall_capacity
     assert cap >= int(small.state.pairs.wall_needed[0]) > 2
+    # only the list that overflowed grew: the pair and cell lists kept their lengths, and
+    # the wall list took the doubling ladder's rung holding its need x 1.25
+    assert small.state.pairs.capacity == st.pairs.capacity == pair_need
+    assert small.state.pairs.cell_capacity == st.pairs.cell_capacity
+    need = int(small.state.pairs.wall_needed[0])
+    assert cap == 32 * 2 ** max(0, int(np.ceil(np.log2(1.25 * max(need, 32) / 32) - 1e-9)))
     _same(small, full)
 
 
@@ -188,3 +198,31 @@ def test_reconfigure_carries_histories_into_float32_and_new_laws():
     np.testing.assert_allclose(st2.particles.force, f, rtol=1e-6, atol=1e-9)
     # ... and which differ from a fresh start's (the springs were carried over)
     assert not np.allclose(st2.particles.force, ref.particles.force, rtol=1e-3, atol=1e-9)
+
+
+def test_moving_plates_and_a_tool_get_engine_lists_and_reproduce_the_full_run():
+    """Walls that bound their travel (here a side plate sweeping into the lattice and a cone
+    coming down on it, 0.2 m/s each) get the engine's lists, rebuilt before they travel skin/2,
+    and give the run that tests every particle."""
+    from jaxregolith.dem.plates import Plates
+    from jaxregolith.dem.revolved import cone_tip
+
+    a = jnp.asarray
+    plate = Plates(center=a([[3.5e-3, SIDE / 2, 6e-3]]), u=a([[0.0, 1.0, 0.0]]),
+                   v=a([[0.0, 0.0, 1.0]]), half=a([[0.45 * SIDE, 6e-3]]),
+                   velocity=a([0.2, 0.0, 0.0]), torque_center=a([0.0, 0.0, 0.0]))
+    cone = cone_tip(4e-3, 60.0, 4e-3, tip=(5.3e-3, 5.3e-3, 10.7e-3), velocity=(0.0, 0.0, -0.2),
+                    material="floor", dtype=jnp.float64)
+    parts, params, cfg, walls = _scene((dem.floor(0.0), plate, cone), vz=0.0)
+    st_l, listed = _run(parts, params, cfg, walls, True)
+    _, full = _run(parts, params, cfg, walls, False)
+    assert all(c > 0 for c in st_l.pairs.wall_capacity)
+    for w in (1, 2):
+        idx = np.asarray(listed.state.pairs.wall_idx[w])
+        assert 0 < np.sum(idx < parts.n) < parts.n
+        assert float(np.max(np.abs(full.outputs.wall_force[:, w]))) > 0  # it pushed
+    # each moves skin/2 = 0.15 mm in 50 steps: at least STEPS/50 builds
+    assert int(listed.state.pairs.n_builds - st_l.pairs.n_builds) >= STEPS // 51
+    _same(listed, full)
+    assert float(plate.travel(0.0, 0.01)) == pytest.approx(2e-3, rel=1e-12)
+    assert float(cone.travel(0.02, 0.01)) == pytest.approx(2e-3, rel=1e-12)

@@ -92,3 +92,26 @@ def test_shared_edge_counted_once(body):
     touching = np.asarray((c.overlap > 0) & c.valid)[0]
     assert touching.sum() == 1 and touching[0]
     assert float(c.overlap[0, 0]) == pytest.approx(1e-5, abs=1e-12)
+
+
+def test_travel_bounds_every_plate_point_and_is_zero_while_parked():
+    """``travel`` (the engine's wall lists rebuild before it reaches skin/2) bounds how far
+    any point of the scoop moves: the arc at the digging radius; zero while parked, and
+    through the approach's faster swing into the turn."""
+    tool = sh.paper_shovel(math.radians(25.0), surface_z=0.04, pivot_xy=(0.1, 0.05))
+    alpha, w = float(tool.entry_angle), float(tool.angular_speed)
+    body = ShovelBody(tool, jnp.asarray(0.5), jnp.asarray([0.2, 0.1, 0.0]),
+                      theta_park=jnp.asarray(-alpha - 0.1), approach_speedup=jnp.asarray(4.0))
+    t_turn = 0.5 - 0.1 / (4.0 * w)  # leaves the parking angle
+    assert float(body.travel(jnp.asarray(0.0), jnp.asarray(t_turn - 1e-3))) == 0.0
+    t0, t1 = jnp.asarray(t_turn + 1e-3), jnp.asarray(0.6)
+    arc = float(body.theta(t1) - body.theta(t0))
+    assert arc == pytest.approx(4.0 * w * (0.5 - float(t0)) + w * 0.1, rel=1e-9)
+    bound = float(body.travel(t0, t1))
+    assert bound == pytest.approx(L * arc, rel=1e-12) and float(body.travel(t1, t0)) == bound
+    # the plates' points (a mesh of the scoop) move by less, the tip by nearly as much
+    th0, th1 = float(body.theta(t0)), float(body.theta(t1))
+    verts = np.asarray(shovel_triangles(tool, 8, theta=th0)[0])
+    q = sh.to_local(tool, th0, jnp.asarray(verts))
+    moved = np.linalg.norm(np.asarray(sh.from_local(tool, th1, q)) - verts, axis=-1)
+    assert np.max(moved) <= bound and np.max(moved) > 0.99 * bound

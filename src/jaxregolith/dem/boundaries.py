@@ -22,7 +22,7 @@ import numpy as np
 from jaxregolith.dem.contact import safe_sqrt
 from jaxregolith.errors import InputError
 
-__all__ = ["Box", "WallContact", "Wall", "Plane", "floor", "minimum_image"]
+__all__ = ["Box", "WallContact", "Wall", "Plane", "floor", "minimum_image", "translation_travel"]
 
 
 def _image(c, length, xp=jnp):
@@ -111,6 +111,14 @@ class Box:
         return jnp.stack(cols, axis=axis)
 
 
+def translation_travel(velocity, t0, t1):
+    """How far [m] a body translating at the constant ``velocity`` [3] moves between ``t0``
+    and ``t1``: the ``travel`` of a wall that only translates (:class:`Wall`)."""
+    dtype = jnp.result_type(t0, t1)
+    v = jnp.asarray(velocity, dtype)
+    return safe_sqrt(jnp.sum(v * v)) * jnp.abs(t1 - t0)
+
+
 class WallContact(NamedTuple):
     """Candidate contacts of N particles with one wall, ``S`` slots per particle.
 
@@ -145,6 +153,11 @@ class Wall(Protocol):
       before it could touch the wall). The engine reports the smallest room left to an
       unlisted particle (``StepOutput.untested_room``, < 0: the list was too short, redo the
       steps) and resets the histories of unlisted particles.
+    * optional ``travel(t0, t1) -> scalar``: a bound [m] on how far any point of the wall's
+      surface moves between times ``t0`` and ``t1``. A wall that has it and no ``candidates``
+      of its own gets the engine's list (:func:`~jaxregolith.dem.wall_lists.listed_walls`):
+      the particles within skin + contact range of it, made with the pair list, which is
+      rebuilt before the wall travels skin/2.
     """
 
     n_slots: int
@@ -183,6 +196,15 @@ class Plane:
     slack: jax.Array | None = None
 
     n_slots = 1
+
+    def travel(self, t0, t1):
+        """How far the plane moves along its normal between ``t0`` and ``t1`` [m] (its motion
+        within itself changes no distance)."""
+        dtype = jnp.result_type(t0, t1)
+        nrm = jnp.asarray(self.normal, dtype)
+        speed = jnp.abs(jnp.dot(jnp.asarray(self.velocity, dtype), nrm)) / safe_sqrt(
+            jnp.sum(nrm * nrm))
+        return speed * jnp.abs(t1 - t0)
 
     def contacts(self, pos, radius, t) -> WallContact:
         dtype = pos.dtype

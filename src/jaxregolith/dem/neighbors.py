@@ -359,17 +359,14 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
 
 def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float, walls=(), t=None):
     """True when a mobile particle moved more than skin/2 since the last build, or a listed
-    plane wall (``walls``, at time ``t``) did along its normal."""
+    wall (``walls``, at time ``t``) may have (its ``travel``, see
+    :class:`~jaxregolith.dem.boundaries.Wall`)."""
     d = box.displacement(pairs.ref_pos, pos)
     d2 = jnp.where(mobile, jnp.sum(d * d, axis=-1), 0.0)
     out = jnp.max(d2) > (0.5 * skin) ** 2
     for w, cap in enumerate(pairs.wall_capacity):
         if cap and w < len(walls):
-            wall = walls[w]
-            nrm = jnp.asarray(wall.normal, pos.dtype)
-            speed = jnp.abs(jnp.dot(jnp.asarray(wall.velocity, pos.dtype), nrm)) / jnp.sqrt(
-                jnp.sum(nrm * nrm))
-            out = out | (speed * (t - pairs.ref_time) > 0.5 * skin)
+            out = out | (walls[w].travel(pairs.ref_time, t) > 0.5 * skin)
     return out
 
 

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxregolith.dem.boundaries import WallContact
+from jaxregolith.dem.boundaries import WallContact, translation_travel
 from jaxregolith.errors import InputError
 
 __all__ = ["Plates", "first_of_shared", "box_sides"]
@@ -73,6 +73,10 @@ class Plates:
     @property
     def n_slots(self) -> int:
         return int(np.shape(self.center)[0])
+
+    def travel(self, t0, t1):
+        """How far the plates move between ``t0`` and ``t1`` [m] (the engine's wall lists)."""
+        return translation_travel(self.velocity, t0, t1)
 
     def contacts(self, pos, radius, t) -> WallContact:
         dtype = pos.dtype

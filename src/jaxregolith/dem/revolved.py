@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxregolith.dem.boundaries import WallContact
+from jaxregolith.dem.boundaries import WallContact, translation_travel
 from jaxregolith.dem.plates import first_of_shared
 from jaxregolith.errors import InputError
 
@@ -58,6 +58,10 @@ class Revolved:
 
     def origin(self, t):
         return jnp.asarray(self.axis_point) + jnp.asarray(self.velocity) * t
+
+    def travel(self, t0, t1):
+        """How far the tool moves between ``t0`` and ``t1`` [m] (the engine's wall lists)."""
+        return translation_travel(self.velocity, t0, t1)
 
     def contacts(self, pos, radius, t) -> WallContact:
         dtype = pos.dtype

@@ -1,11 +1,12 @@
-"""Candidate lists of plane walls, built with the pair list (:mod:`.neighbors`).
+"""Candidate lists of walls, built with the pair list (:mod:`.neighbors`).
 
-A plane wall with no list of its own (``candidates`` None) is tested only against the mobile
-particles whose gap to it is under ``wall_margin`` = skin + the particle--wall JKR range
-(``DEMConfig.wall_margin``), listed at every neighbour build; a settled bed's floor touches one
-layer, and testing every particle against it cost ~10% of a step on the benchmark bed. The
-list stays complete because a build comes before any particle moves skin/2 and, for a moving
-plane, before the plane moves skin/2 along its normal (:func:`.neighbors.needs_rebuild`).
+A wall that bounds its motion (``travel``: planes, plates, a scene's rigid tool) and has no list
+of its own (``candidates`` None) is tested only against the mobile particles whose gap to it is
+under ``wall_margin`` = skin + the particle--wall JKR range (``DEMConfig.wall_margin``), listed
+at every neighbour build; a settled bed's floor touches one layer, and testing every particle
+against it cost ~10% of a step on the benchmark bed. The list stays complete because a build
+comes before any particle moves skin/2 and before the wall travels skin/2
+(:func:`.neighbors.needs_rebuild`): a gap closes by less than the skin between builds.
 Capacities and overflow counts as for the pairs.
 """
 
@@ -13,17 +14,18 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxregolith.dem.boundaries import Plane
 from jaxregolith.dem.state import PairList
 
 __all__ = ["listed_walls", "build_wall_list", "wall_lists"]
 
 
 def listed_walls(walls) -> tuple:
-    """Which walls get an engine-made candidate list: :class:`Plane` walls without one of
-    their own (``candidates`` None). Other walls (tools, bodies) test every particle or use
-    the list their scene gives them."""
-    return tuple(isinstance(w, Plane) and w.candidates is None for w in walls)
+    """Which walls get an engine-made candidate list: those that bound their motion (a
+    ``travel`` method: planes, plates, the scenes' rigid tools) and have no list of their own
+    (``candidates`` None). A wall whose slots keep their own assignment (``assign_slots``: a
+    mesh wall, with its own cell grid) tests every particle or its scene's list."""
+    return tuple(hasattr(w, "travel") and getattr(w, "candidates", None) is None
+                 and not hasattr(w, "assign_slots") for w in walls)
 
 
 def build_wall_list(wall, pos, radius, mobile, t, margin, capacity: int):

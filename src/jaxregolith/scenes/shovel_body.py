@@ -81,6 +81,12 @@ class ShovelBody:
         free = -self.shovel.entry_angle + self._rate(t) * (t - self.t_start)
         return free > self.theta_park
 
+    def travel(self, t0, t1):
+        """A bound on how far a point of the scoop moves between ``t0`` and ``t1`` [m]: the
+        rotation's arc at the digging radius, the plates' largest distance from the pivot axis
+        (the engine's wall lists)."""
+        return self.shovel.radius * jnp.abs(self.theta(t1) - self.theta(t0))
+
     def unwrap(self, pos):
         """Minimum image of ``pos`` about the pivot along the periodic directions."""
         return self.shovel.pivot + minimum_image(pos - self.shovel.pivot, self.period)
