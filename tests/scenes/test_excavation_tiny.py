@@ -165,24 +165,42 @@ def test_culling_freezes_only_soil_the_dig_leaves_at_rest(scene, culled, full, b
 
 
 def test_wall_lists_reproduce_the_full_wall_tests(scene, bed, culled, tmp_path):
-    """The scoop and floor tested only against listed particles (the cpu and paper scales'
-    default) give the same torque as testing every particle (the tiny scene's own default:
-    the ``culled`` sweep's first sample: the scoop carries soil from entry), up to round-off
-    that the bed's chaos amplifies (an e-fold per ~70 steps: equal to 1e-6 in the first
-    sample, 9e-3 apart in the second, after the 2,100 steps of the scoop's approach through the
-    surface's peaks, measured); a particle missed by a list would change a sample at order
-    one."""
+    """The scoop and floor tested only against listed particles -- the engine's lists (the
+    default: the particles within skin + contact range, rebuilt before the scoop turns skin/2
+    at its tip) and the scene's per-stretch lists (``wall_list_margin_d``) -- give the run that
+    tests every particle, up to round-off that the bed's chaos amplifies (an e-fold per ~70-100
+    steps: from 1e-16 at the start to 1e-13 of the torque after 800 steps of the scoop's
+    approach through the surface's peaks, and 1e-6 at entry, 2,196 steps, measured); a
+    particle missed by a list would change the torque at order one at the step it is missed."""
     from dataclasses import replace
 
-    n = 1
-    lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=n,
+    from jaxregolith.scenes.dig import setup_rig
+
+    rig = setup_rig(scene, bed, jnp.float64)
+    every = replace(rig, cfg=replace(rig.cfg, wall_lists=False))
+    n = 800  # the scoop grazes the surface's peaks from step ~150 on
+    runs = [r.lists.simulate(r.initial_state(), r.params, r.cfg, r.walls, n, r.theta_park,
+                             -scene.entry_angle) for r in (every, rig)]
+    assert not any(runs[0].state.pairs.wall_capacity)  # every particle tested, both walls
+    floor_cap, scoop_cap = runs[1].state.pairs.wall_capacity
+    assert 0 < scoop_cap < rig.idx.size and 0 < floor_cap < rig.idx.size
+    listed = np.asarray(runs[1].state.pairs.wall_idx[1])
+    assert 0 < np.sum(listed < rig.idx.size) < rig.idx.size
+    torque = [np.asarray(r.outputs.wall_torque[:, 1, 1]) for r in runs]
+    floor_z = [np.asarray(r.outputs.wall_force[:, 0, 2]) for r in runs]
+    assert np.count_nonzero(torque[0]) > 100  # the scoop touched soil
+    np.testing.assert_allclose(torque[1], torque[0], rtol=0, atol=1e-10 * np.max(np.abs(torque[0])))
+    np.testing.assert_allclose(floor_z[1], floor_z[0], rtol=0,
+                               atol=1e-10 * np.max(np.abs(floor_z[0])))
+    # the scene's lists, per stretch, against the engine's: the first sample after entry
+    lists = run_sweep(replace(scene, wall_list_margin_d=2.0), bed, stop_after_samples=1,
                       checkpoint_dir=tmp_path / "lists", checkpoint_every_s=1e9)
     assert lists.info["wall_list_capacity"] > 0 and "wall_list_capacity" not in culled.info
     assert lists.info["wall_list_mean"] < lists.mobile
-    every = np.asarray(culled.torque_Nm)[: len(lists.torque_Nm)]
-    assert len(lists.torque_Nm) >= n
-    np.testing.assert_allclose(lists.torque_Nm, every, rtol=1e-4,
-                               atol=1e-4 * np.max(np.abs(every)))
+    engine = np.asarray(culled.torque_Nm)[: len(lists.torque_Nm)]
+    assert len(lists.torque_Nm) >= 1
+    np.testing.assert_allclose(lists.torque_Nm, engine, rtol=1e-4,
+                               atol=1e-4 * np.max(np.abs(engine)))
 
 
 ARGS = ["dem", "excavate", "--entry-angle", "10", "--bulk-density", "1524", "--gravity", "earth",

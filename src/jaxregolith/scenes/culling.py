@@ -7,9 +7,10 @@ all, and which the scoop and the floor are tested against in each stretch of the
   from the simulated system (they can only touch other frozen particles) and rejoin the bed
   for the measurements. The margin is chosen in docs/culling.md.
 * :func:`parking_angle` -- where the scoop waits, clear of the rough surface, before it turns.
-* :class:`WallLists` -- the scoop's and the floor's candidate lists per stretch (the engine's
-  ``Wall.candidates``), redone with a doubled margin when an unlisted particle could have
-  reached the wall.
+* :class:`WallLists` -- with ``scene.wall_list_margin_d`` set, the scoop's and the floor's
+  candidate lists per stretch (the engine's ``Wall.candidates``), redone with a doubled margin
+  when an unlisted particle could have reached the wall; by default (None) the engine lists
+  both walls itself, at every neighbour build.
 """
 
 from __future__ import annotations

@@ -137,12 +137,17 @@ class ExcavationScene:
         up to 1.3 m/s; at 1x: 11, 0.24 m/s) and cleared the tip's path: the tiny curve's first
         5 deg fell by 75 % +- 13 %, the CPU scale's peak torque and work by 14 and 11 % +- 5 %
         (docs/performance.md, "The approach's speed"). 1x costs 5 % more steps at the CPU scale.
-      wall_list_margin_d: in each stretch of the run (the approach, every sample interval) the
-        scoop and the floor are tested only against the mobile particles within this many mean
-        diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
-        (the engine's ``Wall.candidates``); a stretch in which an unlisted particle moved fast
-        enough to cover the margin is redone with the margin doubled. None: test every
-        particle (the full computation).
+      wall_list_margin_d: None (the default): the scoop and the floor are tested only against
+        the engine's lists of them, the mobile particles within skin + contact range, remade
+        at every neighbour build (a build comes before the scoop's tip travels skin/2:
+        ``ShovelBody.travel``). A number: the scene's own lists instead, per stretch of the
+        run (the approach, every sample interval), of the mobile particles within this many
+        mean diameters (+ their radius) of the volume the scoop sweeps in it, or of the floor
+        (the engine's ``Wall.candidates``); a stretch in which an unlisted particle moved
+        fast enough to cover the margin is redone with the margin doubled. The scene's lists
+        hold the soil inside the scoop, which no plate can touch: at 2 diameters the CPU
+        dig's scoop list grew to ~1,200 particles where the engine's holds ~200
+        (docs/performance.md, "The scoop's list").
     """
 
     entry_angle: float
@@ -161,7 +166,7 @@ class ExcavationScene:
     settle_gravity: float = 9.8
     push_height: float = 0.05
     skin_r: float | None = None
-    wall_list_margin_d: float | None = 2.0
+    wall_list_margin_d: float | None = None
     pair_blocks: int | None = None
     approach_speedup: float = 1.0
     tool: str = "analytic"
@@ -271,8 +276,7 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
         length = max(2 * tool.radius * math.sin(alpha_bed) + 4 * d,
                      2 * scoop_reach_x(alpha_bed, _radius_max(r_mean)) + d)
         width, height = tool.width + 4 * d, _d_max(alpha_bed) + 3 * d
-        kw.update({"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0,
-                   "wall_list_margin_d": None})  # the lists would hold most particles
+        kw.update({"angular_speed": math.radians(60.0), "relax_time": 0.005, "sample_deg": 1.0})
     if method == "compaction" and particle_density is None:
         particle_density = _table6_particle_density(bulk_density)
     spec = _bed.BedSpec(length=length, width=width, height=height, radius_mean=r_mean,
