@@ -147,7 +147,7 @@ class ExcavationScene:
         fast enough to cover the margin is redone with the margin doubled. The scene's lists
         hold the soil inside the scoop, which no plate can touch: at 2 diameters the CPU
         dig's scoop list grew to ~1,200 particles where the engine's holds ~200
-        (docs/performance.md, "The scoop's list").
+        (docs/roofline.md, "The scoop's list").
     """
 
     entry_angle: float
