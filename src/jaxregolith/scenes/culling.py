@@ -93,11 +93,17 @@ class WallLists:
 
     #: Rungs of the lists' ladder per doubling of their length (1: 64, 128, 256, ...).
     RUNGS_PER_DOUBLING = 1
+    #: The margin [mean diameters] of a mesh scoop's lists when the scene sets none: the engine
+    #: does not list a mesh wall (its slots keep their own triangles), so without these lists it
+    #: would test every particle every step.
+    MESH_MARGIN_D = 2.0
 
     def __init__(self, scene, bed, shovel, radius, mobile, dtype):
-        self.enabled = scene.wall_list_margin_d is not None
-        self.margin = (0.0 if not self.enabled
-                       else float(scene.wall_list_margin_d) * 2.0 * scene.bed.radius_mean)
+        margin_d = scene.wall_list_margin_d
+        if margin_d is None and scene.tool == "mesh":
+            margin_d = self.MESH_MARGIN_D
+        self.enabled = margin_d is not None
+        self.margin = 0.0 if not self.enabled else float(margin_d) * 2.0 * scene.bed.radius_mean
         self.shovel = shovel
         self.radius = np.asarray(radius, np.float64)
         self.mobile = np.asarray(mobile, bool)
