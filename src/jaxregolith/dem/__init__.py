@@ -52,7 +52,8 @@ Extension points (for the excavation test bed)
     receives. :class:`Plane` is implemented exactly this way; a triangle mesh with a prescribed
     rigid motion is a pytree whose ``contacts`` computes the closest point on (the nearest ``S``)
     triangles at time ``t`` -- keep the slot -> triangle assignment stable while a contact lasts,
-    or its tangential history is attributed to a different triangle. A :class:`Plane` with no
+    or its tangential history is attributed to a different triangle. A wall that bounds its
+    motion (``travel``: :class:`Plane`, plates, tools of revolution) and has no
     ``candidates`` of its own is tested only against the particles the engine lists near it,
     with the pairs (:func:`neighbors.listed_walls`; ``make_config(wall_lists=False)``: all).
 (b) **Frozen particles.** ``Particles.mobile`` [N] bool: frozen particles are not integrated

@@ -59,7 +59,8 @@ class DEMConfig:
       pair_blocks: how many blocks the pair list is laid out in, and the force loop run over
         (:class:`~jaxregolith.dem.state.PairList`; used when the list is allocated); 0: chosen
         from the list's capacity when it is allocated (:func:`neighbors.auto_blocks`).
-      wall_lists: plane walls without a list of their own test only the particles within
+      wall_lists: walls that bound their travel and have no list of their own (planes,
+        plates, tools of revolution, a scene's rigid tool) test only the particles within
         reach (:func:`neighbors.listed_walls`); False: every particle, every step.
       wall_range: largest gap at which a particle--wall contact acts [m] (the JKR range with
         cohesion, else 0); a wall's list holds the particles closer than skin + wall_range.
@@ -142,8 +143,8 @@ def make_config(dt, box: Box, radius, params: DEMParams, *, rolling="none", cohe
     (:func:`check_timestep`) unless ``check_dt`` is False. ``pair_blocks``: the pair list's
     blocks (:class:`DEMConfig`); default on a CPU backend 0, automatic (one block per
     ~6,400 pair slots, at most 4: :func:`neighbors.auto_blocks`), and 1 on an accelerator,
-    where one large kernel is best. ``wall_lists``: plane walls test only the particles
-    within reach (:class:`DEMConfig`). ``devices``: how many local devices share the
+    where one large kernel is best. ``wall_lists``: walls with a ``travel`` bound test only the
+    particles within reach (:class:`DEMConfig`). ``devices``: how many local devices share the
     particle--particle force loop (:class:`DEMConfig`); default: all of a CPU backend's
     devices (one unless the process asked XLA for more, :func:`jaxregolith.cpu_devices`), 1 on
     an accelerator. ``wall_rolling_torque``: :class:`~.contact.Features` (default False, as

@@ -24,14 +24,15 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   (XLA CPU sorts a single key array far faster than a two-key ``lexsort``).
 * History follows its pair: :func:`remap_history` finds each new pair's old slot by a
   binary search on the old (sorted) list.
-* Walls: a plane wall with no list of its own gets one here (:func:`listed_walls`), built with
+* Walls: a wall that bounds its travel and has no list of its own (a plane, plates, a tool)
+  gets one here (:func:`listed_walls`), built with
   the pairs: the mobile particles whose gap to it is under skin + the particle--wall JKR
   range; only those are tested against it until the next build (a settled bed's floor touches
   one layer, and testing every particle against it cost ~10% of a step on the benchmark bed;
   :mod:`.wall_lists`).
-  The list stays complete: a build comes before any particle moves skin/2 and, for a moving
-  plane, before the plane moves skin/2 along its normal (:func:`needs_rebuild`). Capacity and
-  overflow as for the pairs.
+  The list stays complete: a build comes before any particle moves skin/2 and before the
+  wall travels skin/2 (its ``travel`` bound; :func:`needs_rebuild`). Capacity and overflow as
+  for the pairs.
 """
 
 from __future__ import annotations
