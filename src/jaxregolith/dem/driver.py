@@ -115,13 +115,12 @@ def _placed_like(new, like):
     shared over the pair axis, and a step compiled for the one is compiled again for the other
     (the CPU-scale dig compiled its step twice for every growth of the scoop's list, ~6 s a
     compile)."""
-    old = like
     new_leaves, treedef = jax.tree.flatten(new)
-    old_leaves = jax.tree.leaves(old)
-    if len(old_leaves) != len(new_leaves):
+    like_leaves = jax.tree.leaves(like)
+    if len(like_leaves) != len(new_leaves):
         return new
     out = []
-    for a, b in zip(new_leaves, old_leaves):
+    for a, b in zip(new_leaves, like_leaves):
         sharding = getattr(b, "sharding", None)
         if isinstance(a, jax.Array) and sharding is not None and a.ndim == b.ndim:
             try:
