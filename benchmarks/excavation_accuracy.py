@@ -22,6 +22,10 @@ poured first, one task each. ``--work DIR`` keeps every run (rerun: finished run
 back). Prints a table; ``--json PATH`` and ``--plot PATH`` (error against wall time, the
 Pareto front).
 
+The particle scale is a separate run (``--scale fine``: the cpu scale's bed and rules with 4.5
+mm spheres), and ``--against fine.json`` gives every row's bias against that run's reference
+too: the error against the finest affordable setting.
+
     python benchmarks/excavation_accuracy.py --knob speed=2,4,8 --replicates 3 \
         --work runs/acc --json benchmarks/results/excavation_accuracy.json \
         --plot benchmarks/results/excavation_accuracy.png
@@ -92,7 +96,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=__doc__.split("\n", 2)[2])
-    ap.add_argument("--scale", default="cpu", choices=("cpu", "tiny"))
+    ap.add_argument("--scale", default="cpu", choices=("cpu", "fine", "tiny"))
     ap.add_argument("--entry-angle", type=float, default=25.0, metavar="DEG")
     ap.add_argument("--bulk-density", type=float, default=1524.0, metavar="KG_M3")
     ap.add_argument("--gravity", action="append", metavar="earth|moon",
@@ -106,6 +110,9 @@ def main(argv=None) -> int:
     ap.add_argument("--float32", action="store_true", help="run the engine in float32")
     ap.add_argument("--json", metavar="PATH")
     ap.add_argument("--plot", metavar="PATH")
+    ap.add_argument("--against", metavar="JSON",
+                    help="another run of this script (e.g. --scale fine): every row's bias is "
+                         "also given against that file's reference of the same gravity")
     args = ap.parse_args(argv)
 
     import jax
@@ -205,15 +212,47 @@ def main(argv=None) -> int:
                 row["speedup"] = ref["wall_s_mean"] / row["wall_s_mean"]
             rows.append(row)
     _print(rows)
+    against = None
+    if args.against:
+        against = _against(rows, json.loads(Path(args.against).read_text()), args.against)
     meta = {"scale": args.scale, "entry_angle_deg": args.entry_angle,
             "bulk_density_kg_m3": args.bulk_density, "replicates": args.replicates,
             "float": "float32" if args.float32 else "float64", "knobs": knobs,
             "devices_per_run": 1, "workers": args.workers}
     if args.json:
-        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "against": against},
+                                              indent=1))
     if args.plot:
         _plot(args.plot, rows)
     return 0
+
+
+def _against(rows, other, path):
+    """Each row's bias against ``other``'s reference row of the same gravity (mean difference
+    relative to that reference's mean, with the combined standard error); printed, returned."""
+    refs = {r["gravity"]: r for r in other["rows"] if r["setting"] == "reference"}
+    out = []
+    print(f"against {path} ({other['meta']['scale']} scale's reference):")
+    for r in rows:
+        ref = refs.get(r["gravity"])
+        if ref is None:
+            continue
+        cells, entry = [], {"gravity": r["gravity"], "setting": r["setting"],
+                            "particle_steps_ratio": r["particle_steps_mean"]
+                            / ref["particle_steps_mean"]}
+        for m in METRICS:
+            se = math.sqrt(r[f"{m}_std"] ** 2 / r["replicates"]
+                           + ref[f"{m}_std"] ** 2 / ref["replicates"])
+            bias = r[f"{m}_mean"] - ref[f"{m}_mean"]
+            entry.update({f"{m}_bias": bias, f"{m}_bias_rel": bias / ref[f"{m}_mean"],
+                          f"{m}_se": se, f"{m}_se_rel": se / abs(ref[f"{m}_mean"])})
+            cells.append(f"{100 * bias / ref[f'{m}_mean']:+7.1f}% ± "
+                         f"{100 * se / abs(ref[f'{m}_mean']):5.1f}%"
+                         + ("*" if abs(bias) > se else " "))
+        print(f"{r['gravity']:>7} {r['setting']:>11}  particle-steps "
+              f"{entry['particle_steps_ratio']:5.2f}x  " + " ".join(f"{c:>17}" for c in cells))
+        out.append(entry)
+    return {"path": str(path), "scale": other["meta"]["scale"], "rows": out}
 
 
 def _print(rows):

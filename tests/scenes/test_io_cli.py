@@ -51,6 +51,13 @@ def test_scale_report_numbers():
     assert sc.bed.length == pytest.approx(2 * 0.205 * np.sin(np.radians(25)) + 2 * m, rel=1e-12)
     assert sc.bed.width == pytest.approx(0.04 + 2 * m, rel=1e-12)
     assert sc.bed.height == pytest.approx(rep["max_depth_m"] + m, rel=1e-12)
+    fine = ex.make_scene(25.0, 1524.0, "earth", "fine")  # the cpu bed with 4.5 mm spheres
+    assert (fine.bed.length, fine.bed.width, fine.bed.height) == (
+        sc.bed.length, sc.bed.width, sc.bed.height)
+    assert fine.bed.radius_mean == pytest.approx(2.25e-3, rel=1e-15)
+    assert fine.dt_fraction == sc.dt_fraction and fine.cull_margin == pytest.approx(
+        0.75 * sc.cull_margin, rel=1e-12)  # the margin in diameters
+    assert ex.scene_report(fine)["tool_width_over_diameter"] == pytest.approx(0.04 / 0.0045)
     paper = ex.make_scene(35.0, 1524.0, "moon", "paper")
     assert (paper.bed.length, paper.bed.width, paper.bed.height) == (0.3, 0.1, 0.075)
     assert paper.bed.radius_mean == 1.5e-3 and paper.gravity == 1.633

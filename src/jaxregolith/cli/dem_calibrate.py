@@ -21,6 +21,7 @@ from jaxregolith.cli.dem_materials import add_materials_options, materials_from_
 from jaxregolith.errors import InputError
 from jaxregolith.io.torque_csv import read_torque_csv
 from jaxregolith.params import resolve_gravity
+from jaxregolith.scenes.scales import SCALES
 
 __all__ = ["register"]
 
@@ -70,7 +71,7 @@ def register(dem_subparsers) -> None:
     p.add_argument("--bulk-density", type=float, metavar="KG_M3",
                    help="bulk density of the DEM beds or specimens in kg/m^3 (default: torque "
                         "1524, Table 6's middle; shear the state's, Table 2)")
-    p.add_argument("--scale", default="cpu", choices=("cpu", "paper", "tiny"),
+    p.add_argument("--scale", default="cpu", choices=tuple(SCALES),
                    help="particle scale as for 'dem excavate' (default cpu; tiny: tests)")
     p.add_argument("--fit", metavar="NAME,...",
                    help="parameters to fit, of surface_energy, static_friction, "

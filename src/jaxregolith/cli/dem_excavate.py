@@ -19,6 +19,7 @@ from jaxregolith.cli.dem_run import (add_out_options, add_task_options, destinat
 from jaxregolith.errors import InputError
 from jaxregolith.params import resolve_gravity
 from jaxregolith.scenes.excavation import DEFAULT_CULL_MARGIN_D, make_scene
+from jaxregolith.scenes.scales import SCALES
 from jaxregolith.scenes.scene_run import ExcavationCase, SceneSpec
 from jaxregolith.scenes.study import run_study
 
@@ -45,10 +46,11 @@ def register(dem_subparsers) -> None:
                    help="target bulk density of the bed in kg/m^3 (Table 6: 1314, 1524, 1787)")
     p.add_argument("--gravity", default="earth", metavar="earth|moon|M_S2",
                    help="gravity: earth (9.8), moon (1.633) or a value in m/s^2")
-    p.add_argument("--scale", default="cpu", choices=("cpu", "paper", "tiny"),
+    p.add_argument("--scale", default="cpu", choices=tuple(SCALES),
                    help="cpu (default): spheres of 6 mm (coarse-grained x2), shear modulus / 4, "
                         "surface energy x 2, a bed no larger than the cut needs, 10 deg/s "
-                        "(minutes on a CPU); paper: the paper's 300 x 100 x 75 mm bed of 3 mm "
+                        "(minutes on a CPU); fine: the cpu bed and rules with 4.5 mm spheres "
+                        "(its accuracy reference, ~3x the cost); paper: the paper's 300 x 100 x 75 mm bed of 3 mm "
                         "spheres at Table 5's values, 10 deg/s (a GPU run); tiny: 5 mm spheres "
                         "in a bed 3 diameters deeper than the cut, the shovel at 60 deg/s, no "
                         "tool lists -- for tests, not physics")
@@ -92,7 +94,7 @@ def register(dem_subparsers) -> None:
     )
     s.add_argument("--gravity", action="append", metavar="earth|moon|M_S2",
                    help="gravity (repeatable; default: earth and moon)")
-    s.add_argument("--scale", default="cpu", choices=("cpu", "paper", "tiny"))
+    s.add_argument("--scale", default="cpu", choices=tuple(SCALES))
     s.add_argument("--method", default="paper", choices=("paper", "compaction"))
     s.add_argument("--digging-angles", default="30,50,70", metavar="DEG,...",
                    help="total sweeps 2 alpha in degrees (default 30,50,70)")

@@ -49,6 +49,8 @@ scale are :mod:`jaxregolith.scenes.scales`'s):
   the inertial number at the cut, ``I = (v/d_max) d / sqrt(P/rho_p)`` with
   ``P = rho_b g d_max/2``, is 0.05 (Earth) and 0.12 (Moon) for the 50 deg case at this size --
   already in the dense-flow range because of the coarse graining (``scene_report`` prints it).
+* ``"fine"``: the cpu scale's bed and rules with 4.5 mm spheres (coarse-grained 1.5x): its
+  accuracy reference, about three times its cost.
 * ``"tiny"``: about a thousand particles, a shallow cut and a fast shovel (60 deg/s): for the
   tests only, not for physics.
 """
@@ -105,7 +107,7 @@ class ExcavationScene:
     Attributes:
       entry_angle: alpha [rad]. bulk_density: target bulk density [kg/m^3].
       gravity: gravitational acceleration [m/s^2] (pointing -z).
-      scale: ``"cpu"``, ``"paper"`` or ``"tiny"``.
+      scale: ``"cpu"``, ``"fine"``, ``"paper"`` or ``"tiny"``.
       bed: :class:`jaxregolith.scenes.bed.BedSpec` of the bed.
       materials: every material parameter (:class:`jaxregolith.io.materials.Materials`; the
         particles' density is the pour's, see :mod:`.bed_cache`); default: Table 5 at the
@@ -268,8 +270,8 @@ def make_scene(entry_angle_deg: float, bulk_density: float, gravity, scale: str 
     kw = {"dt_fraction": sc.dt_fraction, "skin_r": sc.skin_r}
     if scale == "paper":
         length, width, height = PAPER_BED
-    elif scale == "cpu":
-        length, width, height = _bed_size(alpha_bed, 2 * r_mean)
+    elif scale in ("cpu", "fine"):
+        length, width, height = _bed_size(alpha_bed, 2 * SCALES["cpu"].radius_mean)
     else:  # tiny: a test bed (thin layers, fast shovel)
         d = 2 * r_mean
         tool = paper_dimensions()

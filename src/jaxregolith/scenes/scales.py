@@ -10,6 +10,9 @@ and the time step and skin that go with them.
   which scales as Gamma / R, is kept; shear modulus / 4 (overlaps stay below 1 % of the radius
   under the bed's own weight and the tool's loads, and the time step doubles); dt = 30 % of
   the Rayleigh time; skin half the largest radius.
+* ``fine``: the cpu scale's rules at coarse-graining x 1.5 (mean diameter 4.5 mm), in the same
+  bed: the cpu scale's accuracy reference (2.4x the particles, 1.33x the steps;
+  docs/performance.md, "the particle scale").
 * ``tiny``: coarse-grained x 5/3 with the cpu scale's material rules, dt = 25 %: for tests.
 
 Every scale uses the EPSD rolling model's viscous ratio 0.3 (not in the paper; see
@@ -63,6 +66,7 @@ class Scale:
 SCALES = {
     "paper": Scale("paper", 1.0, 1.0, 0.2, None),
     "cpu": Scale("cpu", 2.0, 4.0, 0.3, 0.5),
+    "fine": Scale("fine", 1.5, 4.0, 0.3, 0.5),
     "tiny": Scale("tiny", 5.0 / 3.0, 4.0, 0.25, 0.5),
 }
 
