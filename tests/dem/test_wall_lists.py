@@ -103,14 +103,68 @@ def test_moving_lid_forces_rebuilds_and_reproduces_the_full_run():
     # the lid alone moves skin/2 = 0.15 mm in 33 steps: at least STEPS/33 builds
     assert int(listed.state.pairs.n_builds - st_l.pairs.n_builds) >= STEPS // 34
     _same(listed, full)
-    # needs_rebuild: the lid's motion alone triggers it
+    # needs_rebuild: the lid's motion alone triggers it, summed over the steps
     pl = st_l.pairs
     pos = st_l.particles.pos
     t_half = 0.5 * cfg.skin / 0.3
-    assert not bool(neighbors.needs_rebuild(pl, pos, st_l.particles.mobile, BOX, cfg.skin, walls,
-                                            0.99 * t_half))
-    assert bool(neighbors.needs_rebuild(pl, pos, st_l.particles.mobile, BOX, cfg.skin, walls,
-                                        1.01 * t_half))
+    for frac, expect in ((0.99, False), (1.01, True)):
+        moved = neighbors.add_wall_travel(pl, walls, 0.0, 0.5 * frac * t_half)
+        moved = neighbors.add_wall_travel(moved, walls, 0.5 * frac * t_half, frac * t_half)
+        assert float(moved.wall_travel[1]) == pytest.approx(0.3 * frac * t_half, rel=1e-12)
+        assert float(moved.wall_travel[0]) == 0.0  # the floor stays
+        assert bool(neighbors.needs_rebuild(moved, pos, st_l.particles.mobile, BOX,
+                                            cfg.skin)) is expect
+
+
+def test_a_lid_slowing_down_between_calls_is_rebuilt_for_and_reproduces_the_full_run():
+    """A servo changes a platen's speed between calls. The lid here slows down call after call
+    so that its speed in each call times the time since the first build stays under skin/2 (a
+    bound from the current speed alone would never ask for a rebuild), while it travels ~2
+    skins into spheres it was 1.2 skins above: the travel summed step by step rebuilds the
+    lists, and the run equals the one that tests every particle."""
+    params = uniform_params(restitution=0.5, static_friction=0.5, rolling_friction=0.3,
+                            gravity=(0.0, 0.0, 0.0))
+    pos, _ = _lattice(3, 3, 3, SIDE / 3, RADIUS + 2e-4, 2e-4, seed=3)
+    parts = dem.make_particles(pos, RADIUS)  # at rest, apart: only the lid moves anything
+    dt, skin = 1.5e-5, 0.2 * RADIUS
+    cfg0 = dem.make_config(dt, BOX, np.asarray(parts.radius), params, rolling="cdt",
+                           skin=skin, pair_blocks=1)
+    top = float(np.max(np.asarray(pos)[:, 2])) + RADIUS
+
+    def lid(z, v, t):  # at height z at time t, moving at v (m/s, downward)
+        return dem.Plane(point=jnp.asarray([0.0, 0.0, z + v * t]),
+                         normal=jnp.asarray([0.0, 0.0, -1.0]),
+                         velocity=jnp.asarray([0.0, 0.0, -v]), torque_center=jnp.zeros(3),
+                         material="floor")
+
+    schedule = [(10, 0.9 * 0.5 * skin / (10 * dt))]  # (steps, speed): 0.9 skin/2 at first
+    t_end = 10 * dt
+    for _ in range(60):
+        t_end += 5 * dt
+        schedule.append((5, 0.95 * 0.5 * skin / t_end))
+    travel = sum(n * dt * v for n, v in schedule)
+    assert travel > 1.9 * skin  # the lid ends 0.7 skins deep in the top layer
+
+    def run(lists):
+        cfg = replace(cfg0, wall_lists=lists)
+        z, t = top + 1.2 * skin, 0.0
+        walls = (dem.floor(0.0), lid(z, schedule[0][1], t))
+        state = dem.init_state(parts, params, cfg, walls, **CAP)
+        forces = []
+        for n, v in schedule:
+            walls = (walls[0], lid(z, v, t))
+            res = dem.simulate(state, params, cfg, walls, n, chunk=n)
+            state, z, t = res.state, z - v * n * dt, t + n * dt
+            forces.append(np.asarray(res.outputs.wall_force[:, 1, 2]))
+        return state, np.concatenate(forces)
+
+    listed, f_listed = run(True)
+    full, f_full = run(False)
+    assert listed.pairs.wall_capacity[1] > 0
+    assert int(listed.pairs.n_builds) >= 2  # the lid's summed travel asked for rebuilds
+    assert float(np.max(np.abs(f_full))) > 0  # the lid pushed
+    np.testing.assert_allclose(f_listed, f_full, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(listed.particles.pos, full.particles.pos, rtol=0, atol=1e-13)
 
 
 def test_jkr_wall_range_lists_particles_within_the_attraction_range():

@@ -68,10 +68,10 @@ def step(state: DEMState, params: DEMParams, config: DEMConfig, walls=(), derive
     x = jnp.where(mob, p.pos + dt * v_half, p.pos)
     x = config.box.wrap(x)
 
-    pairs = state.pairs
     t = (state.step + 1).astype(x.dtype) * dt
+    pairs = neighbors.add_wall_travel(state.pairs, walls, t - dt, t)
     pairs = jax.lax.cond(
-        neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin, walls, t),
+        neighbors.needs_rebuild(pairs, x, p.mobile, config.box, config.skin),
         lambda pl: neighbors.rebuild(pl, x, p.mobile, config.box, config.list_cutoff,
                                      walls=walls, radius=p.radius, t=t,
                                      wall_margin=config.wall_margin,

@@ -31,8 +31,9 @@ it would have used, so ``PairList.overflow`` is exact, and the driver
   one layer, and testing every particle against it cost ~10% of a step on the benchmark bed;
   :mod:`.wall_lists`).
   The list stays complete: a build comes before any particle moves skin/2 and before the
-  wall travels skin/2 (its ``travel`` bound; :func:`needs_rebuild`). Capacity and overflow as
-  for the pairs.
+  wall travels skin/2 (its ``travel`` bound, summed step by step with each step's walls:
+  :func:`add_wall_travel`, so a wall whose speed changes between calls is bounded too;
+  :func:`needs_rebuild`). Capacity and overflow as for the pairs.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ __all__ = [
     "remap_history",
     "rebuild",
     "needs_rebuild",
+    "add_wall_travel",
     "allocate",
     "listed_walls",
     "build_wall_list",
@@ -354,20 +356,32 @@ def rebuild(pairs: PairList, pos, mobile, box: Box, list_cutoff: float, capacity
         blocks=blocks,
         wall_idx=wall_idx,
         wall_needed=wall_needed,
-        ref_time=jnp.asarray(t, pos.dtype),
+        wall_travel=tuple(jnp.zeros((), pos.dtype) for _ in wall_idx),
     )
 
 
-def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float, walls=(), t=None):
+def add_wall_travel(pairs: PairList, walls, t0, t1) -> PairList:
+    """``pairs`` with each listed wall's travel from ``t0`` to ``t1`` (its ``travel`` bound,
+    see :class:`~jaxregolith.dem.boundaries.Wall`) added to ``wall_travel``: a step's share."""
+    if len(pairs.wall_travel) != len(pairs.wall_idx):
+        raise InputError(f"the pair list has {len(pairs.wall_travel)} wall travels for "
+                         f"{len(pairs.wall_idx)} walls (a state from an older version?): make "
+                         "the state again with init_state")
+    trav = tuple(
+        acc + walls[w].travel(t0, t1).astype(acc.dtype) if cap and w < len(walls) else acc
+        for w, (cap, acc) in enumerate(zip(pairs.wall_capacity, pairs.wall_travel)))
+    return replace(pairs, wall_travel=trav)
+
+
+def needs_rebuild(pairs: PairList, pos, mobile, box: Box, skin: float):
     """True when a mobile particle moved more than skin/2 since the last build, or a listed
-    wall (``walls``, at time ``t``) may have (its ``travel``, see
-    :class:`~jaxregolith.dem.boundaries.Wall`)."""
+    wall travelled more than skin/2 (``wall_travel``, summed by :func:`add_wall_travel`)."""
     d = box.displacement(pairs.ref_pos, pos)
     d2 = jnp.where(mobile, jnp.sum(d * d, axis=-1), 0.0)
     out = jnp.max(d2) > (0.5 * skin) ** 2
-    for w, cap in enumerate(pairs.wall_capacity):
-        if cap and w < len(walls):
-            out = out | (walls[w].travel(pairs.ref_time, t) > 0.5 * skin)
+    for cap, trav in zip(pairs.wall_capacity, pairs.wall_travel):
+        if cap:
+            out = out | (trav > 0.5 * skin)
     return out
 
 
@@ -473,11 +487,11 @@ def allocate(pos, mobile, box: Box, list_cutoff: float, *, old: PairList | None 
             n_builds=jnp.int32(0),
             cell_capacity=cell_capacity,
             blocks=1,
-            ref_time=jnp.asarray(t, dtype),
         )
     # a fresh allocation forgets the overflow counters of the old list
     old = replace(old, needed=jnp.int32(0), cell_needed=jnp.int32(0),
-                  wall_needed=tuple(jnp.int32(0) for _ in walls), ref_time=jnp.asarray(t, dtype))
+                  wall_needed=tuple(jnp.int32(0) for _ in walls),
+                  wall_travel=tuple(jnp.zeros((), dtype) for _ in walls))
     return _rebuild_jit(old, pos, mobile, box, list_cutoff, capacity, cell_capacity, blocks,
                         walls=walls, radius=None if radius is None else jnp.asarray(radius, dtype),
                         t=jnp.asarray(t, dtype), wall_margin=float(wall_margin),

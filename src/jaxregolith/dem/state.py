@@ -86,7 +86,10 @@ class PairList:
         build; length 0: the wall has no such list (every particle is tested, or the wall
         brings its own ``candidates``). See :func:`jaxregolith.dem.neighbors.listed_walls`.
       wall_needed: one int32 per wall, the most particles any build of its list found.
-      ref_time: time of the last build [s] (a moving listed plane also triggers a rebuild).
+      wall_travel: one scalar per wall [m]: how far the wall has travelled since the last
+        build, summed step by step from each step's walls (their ``travel`` bound), so a wall
+        whose speed changes between calls (a servo-driven platen) is still bounded; a listed
+        wall that reaches skin/2 triggers a rebuild.
     """
 
     i: jax.Array
@@ -101,7 +104,7 @@ class PairList:
     blocks: int = field(default=1, metadata=dict(static=True))
     wall_idx: tuple = ()
     wall_needed: tuple = ()
-    ref_time: jax.Array | float = 0.0
+    wall_travel: tuple = ()
 
     @property
     def capacity(self) -> int:
