@@ -237,6 +237,32 @@ def test_a_run_as_a_dask_task_equals_the_run_here(tested, tmp_path, monkeypatch)
     assert tasks.peak.cohesion_Pa == result.peak.cohesion_Pa
 
 
+def test_the_box_s_wall_lists_equal_testing_every_particle_chunk_by_chunk(tested):
+    """The engine lists the box's plates and the servo platen (whose speed changes every servo
+    interval: the lists are remade from each wall's summed travel). From the same state, each
+    interval run with the lists gives the forces of the run that tests every particle."""
+    out, _, _ = tested
+    sp = shear.prepare_specimen(SPEC, 0, cache_dir=out / "checkpoint")
+    worst, listed = [], []
+
+    def advance(state, params, cfg, walls, n, shearing):
+        caps = state.pairs.wall_capacity
+        every = replace(state, pairs=replace(state.pairs, wall_idx=tuple(
+            jnp.zeros((0,), jnp.int32) for _ in caps)))
+        a = dem.simulate(state, params, cfg, walls, n_steps=n, chunk=n)
+        b = dem.simulate(every, params, cfg, walls, n_steps=n, chunk=n)
+        fa, fb = np.asarray(a.outputs.wall_force), np.asarray(b.outputs.wall_force)
+        worst.append(float(np.max(np.abs(fa - fb)) / np.max(np.abs(fb))))
+        idx = a.state.pairs.wall_idx
+        listed.append([int(np.sum(np.asarray(i) < sp.radius.size)) for i in idx])
+        return a.state, fa
+
+    shear.shear_once(replace(SPEC, travel_fraction=0.006), sp, 1000.0, advance=advance)
+    assert len(worst) > 20 and max(worst) < 1e-9
+    lists = np.array(listed)  # [interval, wall]: floor, lower box, upper box, platen
+    assert np.all(lists > 0) and np.all(lists < sp.radius.size)
+
+
 # ---------------------------------------------------------------------------------------------
 # The peak's derivative (scenes/shear_gradient.py): the records are the plain test's, and the
 # forward-mode tangent of a servo interval is the central difference of that interval

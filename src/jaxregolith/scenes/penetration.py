@@ -256,8 +256,7 @@ def penetrate_once(spec: PenetrationSpec, bed: _bed.Bed, *, checkpoint=None,
     box = dem.Box((0.0, 0.0, 0.0), (bed.length, bed.width, top), (True, True, False))
     skin = None if s.skin_r is None else s.skin_r * float(jnp.max(r))
     cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling,
-                          cohesion=spec.mats.cohesion_law(spec.cohesion), skin=skin,
-                          wall_lists=False)
+                          cohesion=spec.mats.cohesion_law(spec.cohesion), skin=skin)
     axis = (0.5 * bed.length, 0.5 * bed.width)
     surface = bed.surface_z
     tip_z0 = float(np.max(bed.pos[:, 2] + bed.radius)) + 0.5 * d_max   # clear of every sphere

@@ -148,7 +148,7 @@ def run_repose(spec: ReposeSpec, progress: bool = False, dtype=None) -> ReposeRe
                   (False, False, False))
     skin = None if s.skin_r is None else s.skin_r * float(jnp.max(r))
     cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling, cohesion=spec.mats.cohesion_law(spec.cohesion),
-                          skin=skin, wall_lists=False)
+                          skin=skin)
     floor = dem.floor(0.0, dtype=dtype)
     tube_height = top + d_max
     tube = cylinder(diam, 0.0, tube_height, material="floor", dtype=dtype)

@@ -251,7 +251,7 @@ def prepare_specimen(spec: ShearSpec, replicate: int = 0, cache_dir=None, progre
     box = dem.Box((0.0, 0.0, 0.0), (width, width, z_top), (False, False, False))
     skin = None if s.skin_r is None else s.skin_r * float(jnp.max(r))
     cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling, cohesion=mats.cohesion_law(spec.cohesion),
-                          skin=skin, wall_lists=False)
+                          skin=skin)
     walls = _walls(width, 0.5 * height, z_top, dtype)
     state = dem.init_state(dem.make_particles(x, r), params, cfg, walls)
     seg = max(int(round(0.02 / dt)), 1)
@@ -335,7 +335,7 @@ def shear_once(spec: ShearSpec, sp: Specimen, sigma: float, *, progress=False, d
     box = dem.Box((0.0, 0.0, 0.0), (width, width, z_top + d_max), (False, False, False))
     skin = None if s.skin_r is None else s.skin_r * float(jnp.max(r))
     cfg = dem.make_config(dt, box, r, params, rolling=spec.rolling, cohesion=spec.mats.cohesion_law(spec.cohesion),
-                          skin=skin, wall_lists=False)
+                          skin=skin)
     n_servo = spec.servo_steps
     d_mean = 2 * get_scale(spec.scale).radius_mean
     speed = spec.inertial_number * BAND_D * math.sqrt(sigma / rho)
