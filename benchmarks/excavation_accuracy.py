@@ -11,7 +11,7 @@ Knobs (``--knob NAME=V1,V2,...``, repeatable; the reference value is always run)
           inertial number at the cut is reported (``scale_report``)
   dt      the time step as a fraction of the Rayleigh time (cpu default 0.3; engine limit 0.4)
   shear   the particles' shear modulus divisor against Table 5 (cpu default 4)
-  margin  the culling margin in mean diameters (default 5)
+  margin  the culling margin in mean diameters (default 5; inf: no culling, every particle)
   approach  how many times faster than the dig the parked scoop turns to the entry angle
           (default 1, the ground test's single speed)
 
@@ -85,7 +85,7 @@ def _case(args, knob, value, gravity, materials_of):
     elif knob == "dt":
         kw["dt_fraction"] = value
     elif knob == "margin":
-        kw["cull_margin_d"] = value
+        kw["cull_margin_d"] = None if math.isinf(value) else value  # inf: no culling
     elif knob == "approach":
         kw["approach_speedup"] = value
     kw["materials"] = materials_of(value if knob == "shear" else sc.shear_divisor)
