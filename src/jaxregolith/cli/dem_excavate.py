@@ -60,9 +60,10 @@ def register(dem_subparsers) -> None:
                         "compacted to the solid fraction")
     p.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS",
                    help="freeze particles farther than this many mean diameters from the swept "
-                        "volume (default: 5, chosen by benchmarks/excavation_culling.py); "
-                        "--no-cull simulates every particle")
-    p.add_argument("--no-cull", action="store_true", help="simulate every particle")
+                        "volume (default: 5; at the cpu scale peak torque and work as with no "
+                        "culling, the sampled mass 13 %% high: docs/culling.md)")
+    p.add_argument("--no-cull", action="store_true",
+                   help="simulate every particle (the cpu scale: 1.27x the time)")
     p.add_argument("--tool", default="analytic", choices=("analytic", "mesh"),
                    help="the scoop as its exact plates (default) or as a triangle mesh of the "
                         "same shape dug by the engine's mesh wall (the mesh tools' check)")
