@@ -101,3 +101,29 @@ def test_replicates_must_share_their_rotation_samples(tmp_path):
                          {"entry_angle_deg": 10.0, "gravity_m_s2": 9.8})
     with pytest.raises(InputError, match="replicate 1's torque curve is sampled at other"):
         reps.write_replicate_outputs(tmp_path, [{"complete": True}] * 2, [0, 1])
+
+
+def test_replicates_whose_windows_are_a_fraction_of_a_step_apart_are_combined(tmp_path):
+    """Each bed has its own time step (its smallest sphere) and parking angle, so the sample
+    windows' mean angles drift apart (0.02 deg over 50 samples at the CPU scale): the same
+    samples, whose combined curve is at the mean angle."""
+    th0 = np.arange(-9.5, 10.0, 1.0)
+    for k, off in enumerate((0.0, 0.03, -0.02)):
+        d = reps.replicate_dir(tmp_path, k)
+        d.mkdir()
+        write_torque_csv(d / "torque.csv", {"rotation_deg": th0 + off, "depth_m": 0 * th0,
+                                            "torque_Nm": 1.0 + k + 0 * th0,
+                                            "resistance_N": 0 * th0},
+                         {"entry_angle_deg": 10.0, "gravity_m_s2": 9.8})
+    summaries = [{"complete": True, "peak_torque_Nm": 1.0 + k} for k in range(3)]
+    reps.write_replicate_outputs(tmp_path, summaries, [0, 1, 2])
+    c = read_torque_csv(tmp_path / "torque.csv")
+    np.testing.assert_allclose(c.rotation_deg, th0 + 0.01 / 3, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c.torque_Nm, 2.0, rtol=1e-14)
+    # a shift of a fifth of the spacing is another sampling
+    d = reps.replicate_dir(tmp_path, 1)
+    write_torque_csv(d / "torque.csv", {"rotation_deg": th0 + 0.2, "depth_m": 0 * th0,
+                                        "torque_Nm": 1 + 0 * th0, "resistance_N": 0 * th0},
+                     {"entry_angle_deg": 10.0, "gravity_m_s2": 9.8})
+    with pytest.raises(InputError, match="replicate 1's torque curve is sampled at other"):
+        reps.write_replicate_outputs(tmp_path, summaries, [0, 1, 2])

@@ -101,17 +101,24 @@ def write_replicate_outputs(out, summaries: list[dict], seeds: list[int]) -> dic
         raise InputError(f"{n} replicate: combined files need at least two")
     curves = [read_torque_csv(replicate_dir(out, k) / "torque.csv") for k in range(n)]
     th = curves[0].rotation_deg
+    # a sample's angle is its window's mean rotation, a whole number of steps; two beds' steps
+    # differ (the time step follows each bed's smallest sphere) and so do their parking angles:
+    # at the CPU scale the windows drift 0.02 deg apart over 50 samples. The same samples are
+    # those within a tenth of the sample spacing; the combined curve is at their mean angle
+    tol = 0.1 * (float(np.min(np.diff(th))) if th.size > 1 else 1.0)
     for k, c in enumerate(curves[1:], 1):
-        if c.rotation_deg.shape != th.shape or not np.allclose(c.rotation_deg, th, atol=1e-9):
+        if c.rotation_deg.shape != th.shape or not np.allclose(c.rotation_deg, th, rtol=0,
+                                                               atol=tol):
             raise InputError(f"replicate {k}'s torque curve is sampled at other rotation angles "
                              f"than replicate 0's ({replicate_dir(out, k) / 'torque.csv'}): "
                              "replicates must be the same scene; delete that folder and rerun")
+    th = np.mean([c.rotation_deg for c in curves], axis=0)
     entry = curves[0].metadata["entry_angle_deg"]
     tq = np.stack([c.torque_Nm for c in curves])
     res = np.stack([c.columns["resistance_N"] for c in curves])
     std = np.std(tq, axis=0, ddof=1)
     ci = ci95_halfwidth(std, n)
-    cols = {"rotation_deg": th, "depth_m": curves[0].columns["depth_m"],
+    cols = {"rotation_deg": th, "depth_m": np.mean([c.columns["depth_m"] for c in curves], axis=0),
             "torque_Nm": tq.mean(axis=0), "torque_std_Nm": std, "torque_ci95_Nm": ci,
             **{f"torque_replicate_{k}_Nm": tq[k] for k in range(n)},
             "resistance_N": res.mean(axis=0)}
