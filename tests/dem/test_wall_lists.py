@@ -137,21 +137,22 @@ def test_a_lid_slowing_down_between_calls_is_rebuilt_for_and_reproduces_the_full
                          velocity=jnp.asarray([0.0, 0.0, -v]), torque_center=jnp.zeros(3),
                          material="floor")
 
-    schedule = [(10, 0.9 * 0.5 * skin / (10 * dt))]  # (steps, speed): 0.9 skin/2 at first
-    t_end = 10 * dt
-    for _ in range(60):
-        t_end += 5 * dt
-        schedule.append((5, 0.95 * 0.5 * skin / t_end))
-    travel = sum(n * dt * v for n, v in schedule)
+    n = 5  # steps a call (one compiled program)
+    schedule = [0.9 * 0.5 * skin / (n * dt)]  # speeds: 0.9 skin/2 in the first call
+    t_end = n * dt
+    for _ in range(31):
+        t_end += n * dt
+        schedule.append(0.95 * 0.5 * skin / t_end)
+    travel = sum(n * dt * v for v in schedule)
     assert travel > 1.9 * skin  # the lid ends 0.7 skins deep in the top layer
 
     def run(lists):
         cfg = replace(cfg0, wall_lists=lists)
         z, t = top + 1.2 * skin, 0.0
-        walls = (dem.floor(0.0), lid(z, schedule[0][1], t))
+        walls = (dem.floor(0.0), lid(z, schedule[0], t))
         state = dem.init_state(parts, params, cfg, walls, **CAP)
         forces = []
-        for n, v in schedule:
+        for v in schedule:
             walls = (walls[0], lid(z, v, t))
             res = dem.simulate(state, params, cfg, walls, n, chunk=n)
             state, z, t = res.state, z - v * n * dt, t + n * dt

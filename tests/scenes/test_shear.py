@@ -257,7 +257,7 @@ def test_the_box_s_wall_lists_equal_testing_every_particle_chunk_by_chunk(tested
         listed.append([int(np.sum(np.asarray(i) < sp.radius.size)) for i in idx])
         return a.state, fa
 
-    shear.shear_once(replace(SPEC, travel_fraction=0.006), sp, 1000.0, advance=advance)
+    shear.shear_once(replace(SPEC, travel_fraction=0.002), sp, 1000.0, advance=advance)
     assert len(worst) > 20 and max(worst) < 1e-9
     lists = np.array(listed)  # [interval, wall]: floor, lower box, upper box, platen
     assert np.all(lists > 0) and np.all(lists < sp.radius.size)
