@@ -203,9 +203,7 @@ def main(argv=None) -> int:
                 ref = row
             if ref is not None:
                 for m in METRICS:
-                    se = math.sqrt(row[f"{m}_std"] ** 2 / row["replicates"]
-                                   + ref[f"{m}_std"] ** 2 / ref["replicates"])
-                    bias = row[f"{m}_mean"] - ref[f"{m}_mean"]
+                    bias, se = _bias(row, ref, m)
                     row[f"{m}_bias"] = bias
                     row[f"{m}_bias_rel"] = bias / ref[f"{m}_mean"]
                     row[f"{m}_se"] = se
@@ -227,6 +225,14 @@ def main(argv=None) -> int:
     return 0
 
 
+def _bias(row, ref, m):
+    """(mean difference, combined standard error sqrt(s1^2/n1 + s2^2/n2)) of metric ``m``
+    between two rows."""
+    se = math.sqrt(row[f"{m}_std"] ** 2 / row["replicates"]
+                   + ref[f"{m}_std"] ** 2 / ref["replicates"])
+    return row[f"{m}_mean"] - ref[f"{m}_mean"], se
+
+
 def _against(rows, other, path):
     """Each row's bias against ``other``'s reference row of the same gravity (mean difference
     relative to that reference's mean, with the combined standard error); printed, returned."""
@@ -241,9 +247,7 @@ def _against(rows, other, path):
                             "particle_steps_ratio": r["particle_steps_mean"]
                             / ref["particle_steps_mean"]}
         for m in METRICS:
-            se = math.sqrt(r[f"{m}_std"] ** 2 / r["replicates"]
-                           + ref[f"{m}_std"] ** 2 / ref["replicates"])
-            bias = r[f"{m}_mean"] - ref[f"{m}_mean"]
+            bias, se = _bias(r, ref, m)
             entry.update({f"{m}_bias": bias, f"{m}_bias_rel": bias / ref[f"{m}_mean"],
                           f"{m}_se": se, f"{m}_se_rel": se / abs(ref[f"{m}_mean"])})
             cells.append(f"{100 * bias / ref[f'{m}_mean']:+7.1f}% ± "
