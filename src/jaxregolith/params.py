@@ -47,7 +47,12 @@ GRAVITY_PRESETS = ("earth", "moon")
 
 
 def _astype(obj, dtype):
-    """Cast every leaf to ``dtype`` (default: JAX's default float, float64 when x64 is enabled)."""
+    """Cast every leaf to ``dtype`` (default: JAX's default float, float64 when x64 is enabled).
+    ``dtype=float``: Python floats, the values exactly as written whatever JAX's default float
+    is (what scene geometry and cache keys are built from: a float32 round trip would make them
+    depend on ``jax_enable_x64``)."""
+    if dtype is float:
+        return replace(obj, **{f.name: float(getattr(obj, f.name)) for f in fields(obj)})
     if dtype is None:
         dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
     return replace(obj, **{f.name: jnp.asarray(getattr(obj, f.name), dtype) for f in fields(obj)})

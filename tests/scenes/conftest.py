@@ -3,17 +3,23 @@
 Under pytest-xdist the workers share one folder above their own temporary folders; the first
 worker to get the lock computes there (the pour takes a minute on this CPU, each sweep about
 as long), the others read what it wrote -- once per session, whichever worker runs which test.
+The tiny bed itself is the one data/beds ships (scripts/make_shipped_bed.py pours it with
+today's code; tests/scenes/test_shipped_bed.py fails when it is stale): the tests start from it
+instead of pouring it again. The pour itself is tested where the penetration test pours its bed
+(the same ``scenes.bed.pour``).
 """
 
 import contextlib
 import fcntl
 import pickle
+import shutil
 from dataclasses import replace
 
 import pytest
 
+from jaxregolith._data import data_dir
 from jaxregolith.scenes import excavation as ex
-from jaxregolith.scenes.bed_cache import prepare_bed
+from jaxregolith.scenes.bed_cache import bed_path, prepare_bed
 from jaxregolith.scenes.dig import run_sweep
 
 #: The tiny scene of the dig tests: entry 10 deg, a 4-diameter culling margin (the default,
@@ -58,6 +64,9 @@ def tiny_bed_cache(shared_dir):
     cache = shared_dir / "tiny-bed-cache"
     cache.mkdir(exist_ok=True)
     with _locked(shared_dir / "bed.lock"):
+        shipped = bed_path(TINY_SCENE, data_dir() / "beds")
+        if shipped.is_file() and not (cache / shipped.name).is_file():
+            shutil.copy(shipped, cache / shipped.name)
         # the tiny bed does not depend on the culling margin: every tiny scene of the tests
         # at entry 10 deg, 1524 kg/m^3, has this bed
         prepare_bed(TINY_SCENE, cache_dir=cache)

@@ -53,6 +53,10 @@ TABLE5_DENSITIES = (2500.0, 2900.0, 3400.0)
 
 
 def _cast(tree, dtype):
+    """Every leaf as ``dtype`` (None: JAX's default float; ``float``: Python floats, exact
+    whatever JAX's default float is, as :func:`jaxregolith.params._astype`)."""
+    if dtype is float:
+        return jax.tree_util.tree_map(float, tree)
     if dtype is None:
         dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tree)

@@ -206,8 +206,10 @@ PAPER_BED = (0.3, 0.1, 0.075)
 
 
 def _d_max(entry_angle) -> float:
-    """Deepest cut of the sweep [m] (the shared kinematics, for the paper's shovel)."""
-    return float(kinematics.max_depth(entry_angle, paper_dimensions().radius))
+    """Deepest cut of the sweep [m] (the shared kinematics, for the paper's shovel), in float64
+    whatever JAX's default float: the bed's size and cache key must not depend on it."""
+    with jax.enable_x64(True):
+        return float(kinematics.max_depth(float(entry_angle), paper_dimensions().radius))
 
 
 def scoop_reach_x(entry_angle: float, r_max: float) -> float:

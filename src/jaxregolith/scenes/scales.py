@@ -85,7 +85,7 @@ def scale_materials(scale: str = "cpu", preset: str = "table5") -> Materials:
         raise InputError(f"materials preset = {preset!r} is not known; choose one of "
                          f"{', '.join(PRESETS)}")
     s = get_scale(scale)
-    base = Materials.from_params(table5_params(2900.0))
+    base = Materials.from_params(table5_params(2900.0, dtype=float))  # exact, x64 or not
     gamma = s.coarse_graining * base.particle_particle.surface_energy_J_m2
     pp = Contact(**{**base.particle_particle.__dict__, "surface_energy_J_m2": gamma,
                     "rolling_damping": ROLLING_DAMPING})

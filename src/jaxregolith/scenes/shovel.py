@@ -138,7 +138,7 @@ class ToolDimensions(NamedTuple):
 def paper_dimensions() -> ToolDimensions:
     """Table 1's shovel (w = 0.04, l = 0.145, L = 0.205 m), read once from
     :func:`jaxregolith.params.shovel_preset`: the one source of the scenes' tool sizes."""
-    tool = shovel_preset()
+    tool = shovel_preset(float)  # exact, with or without x64 (the bed's size and key)
     return ToolDimensions(float(tool.width), float(tool.length), float(tool.radius))
 
 
