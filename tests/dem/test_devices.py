@@ -79,8 +79,15 @@ SCRIPT = textwrap.dedent(r"""
         }
 
     c1, c2 = cfg_for(1), cfg_for(2)
-    st2, r2 = run(c2)
     _, r1 = run(c1)
+    # the two-device run: its list starts too small, overflows, is grown on both devices'
+    # shares and the chunk redone, with the block-prefix switch inside each device's share on
+    # (one run for all three: each compile of the rollout costs this test a quarter of a
+    # minute; the redone chunk is the plain two-device run at the grown capacity)
+    default_prefix = I.PREFIX_MIN_SLOTS
+    I.PREFIX_MIN_SLOTS = 0
+    st_small, r2s = run(c2, pair_capacity=40)
+    st2 = r2s.state
     out["shards"] = [I.pair_shards(c1, st2.pairs), I.pair_shards(c2, st2.pairs)]
     out["one_block_shards"] = I.pair_shards(c2, replace(st2.pairs, blocks=1))
     neighbors.SHARD_MIN_SLOTS = default_min_slots
@@ -88,13 +95,6 @@ SCRIPT = textwrap.dedent(r"""
     out["auto_blocks"] = [neighbors.auto_blocks(c, d) for c, d in
                           ((1000, 2), (20000, 1), (20000, 2), (34000, 2), (34000, 3))]
     neighbors.SHARD_MIN_SLOTS = 0
-    out["same"] = diff(r1, r2)
-    # a too-small list overflows, is grown on both devices' shares, and gives the same run, with
-    # the block-prefix switch inside each device's share on (one run for both: each compile of
-    # the rollout costs this test a quarter of a minute)
-    default_prefix = I.PREFIX_MIN_SLOTS
-    I.PREFIX_MIN_SLOTS = 0
-    st_small, r2s = run(c2, pair_capacity=40)
     # the next chunk runs the step the redone chunk compiled (the grown list is placed on the
     # shardings the step gives it, not on the one device its rebuild made it on): it compiles
     # only for a list that grows again
@@ -103,13 +103,13 @@ SCRIPT = textwrap.dedent(r"""
     more = dem.simulate(r2s.state, params, c2, walls, 300, chunk=300)
     out["compiles_after_growth"] = [rollout_jit._cache_size() - compiled, more.reallocations]
     I.PREFIX_MIN_SLOTS = default_prefix
-    out["grown"] = diff(r1, r2s)
+    out["same"] = out["grown"] = diff(r1, r2s)
     out["grown_reallocations"] = r2s.reallocations
     out["grown_capacity"] = [st_small.pairs.capacity, r2s.state.pairs.capacity]
 
     # reverse mode through a rollout: d(loss)/d(restitution, friction, surface energy)
     # from the state after 300 steps: the spheres are on the floor and touch each other
-    starts = {1: r1.state, 2: r2.state}
+    starts = {1: r1.state, 2: r2s.state}
 
     def loss(theta, cfg):
         e, mu, gam = theta
