@@ -61,9 +61,10 @@ def _dig(kwargs, out):
                    **kwargs)
 
 
-def _settings(knobs: dict, scale: str) -> list[tuple[str, str, float]]:
-    """(name, knob, value) of every setting: the reference first."""
-    out = [("reference", "", math.nan)]
+def _settings(knobs: dict, scale: str, reference: bool = True) -> list[tuple[str, str, float]]:
+    """(name, knob, value) of every setting: the reference first (unless ``reference`` is
+    False: ``--skip-reference``)."""
+    out = [("reference", "", math.nan)] if reference else []
     for knob, values in knobs.items():
         for v in values:
             out.append((f"{knob}={v:g}", knob, v))
@@ -113,7 +114,21 @@ def main(argv=None) -> int:
     ap.add_argument("--against", metavar="JSON",
                     help="another run of this script (e.g. --scale fine): every row's bias is "
                          "also given against that file's reference of the same gravity")
+    ap.add_argument("--skip-reference", action="store_true",
+                    help="do not run the reference setting (its runs are in --against's file): "
+                         "the rows' biases are then only those against that file")
+    ap.add_argument("--rows-from", metavar="JSON",
+                    help="run nothing: read the rows of an earlier --json and print them (with "
+                         "--against: their biases against that file's reference)")
     args = ap.parse_args(argv)
+    if args.skip_reference and not args.against:
+        ap.error("--skip-reference needs --against (the file whose reference the rows meet)")
+    if args.rows_from:
+        rows = json.loads(Path(args.rows_from).read_text())["rows"]
+        _print(rows)
+        if args.against:
+            _against(rows, json.loads(Path(args.against).read_text()), args.against)
+        return 0
 
     import jax
 
@@ -147,7 +162,7 @@ def main(argv=None) -> int:
     beds = work / "beds"
     beds.mkdir(parents=True, exist_ok=True)
     gravities = args.gravity or ["earth"]
-    settings = _settings(knobs, args.scale)
+    settings = _settings(knobs, args.scale, reference=not args.skip_reference)
     runs = {}
     for g in gravities:
         for name, knob, value in settings:
@@ -216,7 +231,8 @@ def main(argv=None) -> int:
     meta = {"scale": args.scale, "entry_angle_deg": args.entry_angle,
             "bulk_density_kg_m3": args.bulk_density, "replicates": args.replicates,
             "float": "float32" if args.float32 else "float64", "knobs": knobs,
-            "devices_per_run": 1, "workers": args.workers}
+            "devices_per_run": 1, "workers": args.workers,
+            "reference_run": not args.skip_reference}
     if args.json:
         Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "against": against},
                                               indent=1))
