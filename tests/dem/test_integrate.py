@@ -161,7 +161,10 @@ def test_divergence_mid_chunk_stops_the_rollout_and_recovers_the_last_finite_sta
         "vel": p.vel.at[0].set(jnp.asarray([0.0, 0.0, -2e202 / cfg.dt], p.vel.dtype)),
     }))
     s0 = int(far.step)
-    final, out = jax.jit(dem.rollout, static_argnums=(2, 4))(far, params, cfg, walls, CHUNK)
+    # jitted with the engine's compile options (the suite's own programs compile at another
+    # optimization level, tests/conftest.py): held against simulate's run bit for bit below
+    rollout = jax.jit(dem.rollout, static_argnums=(2, 4), compiler_options=dem.compiler_options())
+    final, out = rollout(far, params, cfg, walls, CHUNK)
     bad = int(final.bad_step)
     assert bad > s0 + 1  # finite for at least one step first: the redo path is exercised
     assert int(final.step) == bad  # no step after the bad one
@@ -175,7 +178,7 @@ def test_divergence_mid_chunk_stops_the_rollout_and_recovers_the_last_finite_sta
     assert info.value.step == bad and int(held.step) == bad - 1 and int(held.bad_step) == -1
     for leaf in jax.tree_util.tree_leaves(held.particles):
         assert np.all(np.isfinite(np.asarray(leaf, np.float64)))
-    direct, _ = jax.jit(dem.rollout, static_argnums=(2, 4))(far, params, cfg, walls, bad - 1 - s0)
+    direct, _ = rollout(far, params, cfg, walls, bad - 1 - s0)
     np.testing.assert_array_equal(np.asarray(held.particles.pos), np.asarray(direct.particles.pos))
     np.testing.assert_array_equal(np.asarray(held.particles.vel), np.asarray(direct.particles.vel))
 
@@ -318,7 +321,8 @@ def test_prefix_of_the_pair_blocks_gives_the_same_run(monkeypatch, fractions):
     state, params, cfg, walls = _scene(**CAP)
 
     def run():
-        f = jax.jit(lambda s, p, w: dem.rollout(s, p, cfg, w, CHUNK))
+        f = jax.jit(lambda s, p, w: dem.rollout(s, p, cfg, w, CHUNK),
+                    compiler_options=dem.compiler_options())
         return f(state, params, walls)
 
     ref_state, ref_out = run()
