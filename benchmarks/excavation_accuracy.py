@@ -114,6 +114,9 @@ def main(argv=None) -> int:
     ap.add_argument("--against", metavar="JSON",
                     help="another run of this script (e.g. --scale fine): every row's bias is "
                          "also given against that file's reference of the same gravity")
+    ap.add_argument("--against-setting", default="reference", metavar="NAME",
+                    help="which setting of --against's file is its reference (default: "
+                         "reference; e.g. margin=inf for a file of unculled runs)")
     ap.add_argument("--skip-reference", action="store_true",
                     help="do not run the reference setting (its runs are in --against's file): "
                          "the rows' biases are then only those against that file")
@@ -127,7 +130,8 @@ def main(argv=None) -> int:
         rows = json.loads(Path(args.rows_from).read_text())["rows"]
         _print(rows)
         if args.against:
-            _against(rows, json.loads(Path(args.against).read_text()), args.against)
+            _against(rows, json.loads(Path(args.against).read_text()), args.against,
+                     args.against_setting)
         return 0
 
     import jax
@@ -227,7 +231,8 @@ def main(argv=None) -> int:
     _print(rows)
     against = None
     if args.against:
-        against = _against(rows, json.loads(Path(args.against).read_text()), args.against)
+        against = _against(rows, json.loads(Path(args.against).read_text()), args.against,
+                           args.against_setting)
     meta = {"scale": args.scale, "entry_angle_deg": args.entry_angle,
             "bulk_density_kg_m3": args.bulk_density, "replicates": args.replicates,
             "float": "float32" if args.float32 else "float64", "knobs": knobs,
@@ -249,12 +254,13 @@ def _bias(row, ref, m):
     return row[f"{m}_mean"] - ref[f"{m}_mean"], se
 
 
-def _against(rows, other, path):
-    """Each row's bias against ``other``'s reference row of the same gravity (mean difference
-    relative to that reference's mean, with the combined standard error); printed, returned."""
-    refs = {r["gravity"]: r for r in other["rows"] if r["setting"] == "reference"}
+def _against(rows, other, path, setting="reference"):
+    """Each row's bias against ``other``'s row ``setting`` (its reference) of the same gravity
+    (mean difference relative to that row's mean, with the combined standard error); printed,
+    returned."""
+    refs = {r["gravity"]: r for r in other["rows"] if r["setting"] == setting}
     out = []
-    print(f"against {path} ({other['meta']['scale']} scale's reference):")
+    print(f"against {path} ({other['meta']['scale']} scale's {setting}):")
     for r in rows:
         ref = refs.get(r["gravity"])
         if ref is None:
@@ -272,7 +278,7 @@ def _against(rows, other, path):
         print(f"{r['gravity']:>7} {r['setting']:>11}  particle-steps "
               f"{entry['particle_steps_ratio']:5.2f}x  " + " ".join(f"{c:>17}" for c in cells))
         out.append(entry)
-    return {"path": str(path), "scale": other["meta"]["scale"], "rows": out}
+    return {"path": str(path), "scale": other["meta"]["scale"], "setting": setting, "rows": out}
 
 
 def _print(rows):
