@@ -61,7 +61,9 @@ def register(dem_subparsers) -> None:
     p.add_argument("--cull-margin", type=float, default=None, metavar="DIAMETERS",
                    help="freeze particles farther than this many mean diameters from the swept "
                         "volume (default: 5; at the cpu scale peak torque and work as with no "
-                        "culling, the sampled mass 13 %% high: docs/culling.md)")
+                        "culling, the sampled mass 13 %% high; the frozen soil acts by its "
+                        "distance in mm: at --scale fine 5 d is 22.5 mm and raises the peak "
+                        "25 %%: docs/culling.md)")
     p.add_argument("--no-cull", action="store_true",
                    help="simulate every particle (the cpu scale: 1.27x the time)")
     p.add_argument("--tool", default="analytic", choices=("analytic", "mesh"),
