@@ -244,7 +244,7 @@ def table5_params(density: float = 2900.0, gravity="earth", dtype=None) -> DEMPa
       density: particle density [kg/m^3], one of Table 5's levels.
       gravity: ``"earth"`` (9.8), ``"moon"`` (1.633), a magnitude in m/s^2 (pointing -z), or a
         3-vector.
-      dtype: leaf dtype (default: JAX's default float).
+      dtype: leaf dtype (default: JAX's default float; ``float``: exact Python floats).
     """
     levels = tuple(float(v) for v in _t5("particle", "density").split(";"))
     if float(density) not in levels:
