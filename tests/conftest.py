@@ -33,23 +33,11 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # On the whole suite (clean clone, quiet machine) pytest took 957 s against 939-966 s without
 # them: the compile-bound tests gain, the long DEM fixtures beside them lost as much (unexplained).
 # A user's XLA_FLAGS are kept; options already in them win.
-#
-# One option differs: the tests' own programs compile at LLVM optimization level 0
-# (``--xla_backend_optimization_level=0``), while the engine's hot loops keep the level they
-# always run at (3, XLA's default, pinned per compile in jaxregolith._xla.CPU_OPTIONS). Most of
-# the suite's programs run for milliseconds after compiling for seconds -- check_grads' nested
-# transforms of the analytic model, the calibration's solvers, gradients of short rollouts --
-# and they compile faster at level 0: tests/calibrate + tests/excavation +
-# tests/dem/test_gradients.py + tests/dem/test_integrate.py 395 -> 292 s on one core of the
-# 2-core EPYC, while the run-bound DEM modules (penetration, repose: 84 s) are unchanged,
-# since their steps are the engine's. A test that holds its own jit of an engine function
-# against the engine's run bit for bit compiles it with ``dem.compiler_options()``.
 from jaxregolith._xla import CPU_OPTIONS  # noqa: E402  (imports jax: no backend started yet)
 
-_OWN_PROGRAMS = {**CPU_OPTIONS, "xla_backend_optimization_level": 0}
 _flags = os.environ.get("XLA_FLAGS", "")
-_extra = [f"--{k}={str(v).lower() if isinstance(v, bool) else v}"
-          for k, v in _OWN_PROGRAMS.items() if f"--{k}=" not in _flags]
+_extra = [f"--{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in CPU_OPTIONS.items()
+          if f"--{k}=" not in _flags]
 os.environ["XLA_FLAGS"] = " ".join([_flags, *_extra]).strip()
 
 import jax  # noqa: E402  (after the cache's environment variable)

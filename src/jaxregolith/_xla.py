@@ -11,11 +11,6 @@ arithmetic (gathers, a few hundred flops per pair, one scatter), so they are swi
   loop emitter a float32 step is 11-12% faster (median 3.41 -> 3.03 ms over 9 runs of 200
   steps in one process, another 2-core Xeon; float64 unchanged, 5.13 ms either way).
 
-* ``xla_backend_optimization_level = 3``: XLA's default LLVM level, pinned, so that the hot
-  loops compile as they were measured whatever a process-wide ``XLA_FLAGS`` asks for its other
-  programs (the test suite compiles its own at level 0; with the DEM's loops at level 0 too the
-  run-bound penetration and repose tests took 143 s against 90 s).
-
 The options are set per compilation (``compiler_options``), never through the process-wide
 ``XLA_FLAGS``, so nothing else a user runs is affected.
 
@@ -50,8 +45,7 @@ __all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_core
 COMPILE_CACHE_MAX_BYTES = 2 << 30
 
 #: Options applied on the CPU backend.
-CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False,
-               "xla_backend_optimization_level": 3}
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False}
 
 
 @functools.cache
