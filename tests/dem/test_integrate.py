@@ -161,8 +161,8 @@ def test_divergence_mid_chunk_stops_the_rollout_and_recovers_the_last_finite_sta
         "vel": p.vel.at[0].set(jnp.asarray([0.0, 0.0, -2e202 / cfg.dt], p.vel.dtype)),
     }))
     s0 = int(far.step)
-    # jitted with the engine's compile options (the suite's own programs compile at another
-    # optimization level, tests/conftest.py): held against simulate's run bit for bit below
+    # jitted with the engine's compile options, as simulate's rollout is: held against its run
+    # bit for bit below
     rollout = jax.jit(dem.rollout, static_argnums=(2, 4), compiler_options=dem.compiler_options())
     final, out = rollout(far, params, cfg, walls, CHUNK)
     bad = int(final.bad_step)
