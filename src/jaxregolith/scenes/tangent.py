@@ -17,7 +17,6 @@ from dataclasses import replace
 import jax
 import jax.numpy as jnp
 
-from jaxregolith import _xla
 from jaxregolith.dem.integrate import rollout
 from jaxregolith.errors import InputError
 
@@ -92,5 +91,4 @@ def stretch(state, tangent, params, cfg, walls, names, values, n_steps, observe)
     return seen, t_seen, t_final, aux
 
 
-# compiled with the engine's options (jaxregolith._xla), as its own rollouts are
-stretch_jit = _xla.jit(stretch, static_argnames=("cfg", "names", "n_steps", "observe"))
+stretch_jit = jax.jit(stretch, static_argnames=("cfg", "names", "n_steps", "observe"))
