@@ -14,6 +14,15 @@ arithmetic (gathers, a few hundred flops per pair, one scatter), so they are swi
 The options are set per compilation (``compiler_options``), never through the process-wide
 ``XLA_FLAGS``, so nothing else a user runs is affected.
 
+``JAXREGOLITH_XLA_OPT_LEVEL=0..3`` sets the LLVM optimization level of the engine's programs
+(unset: XLA's, 3 unless ``XLA_FLAGS`` says otherwise). Level 0 compiles about twice as fast and
+runs about twice as slow: for a scene of a few hundred spheres stepped briefly, where compiling
+is most of the time. On one core of the 2-core EPYC, the whole test suite (nearly all of it tiny
+scenes) at level 0 against 3: the two-device test 88 -> 43 s, the DEM's list and integrator
+tests 198 -> 103 s; the run-bound tiny dig, shear and penetration tests 318 -> 687 s. The
+variable is read at each call (a process may switch: the test suite does, module by module);
+each level is its own compiled program.
+
 * :func:`compiler_options` is ``None`` on other backends or when ``JAXREGOLITH_XLA_DEFAULTS=1``
   asks for XLA's defaults; options the installed XLA does not know are left out (each is
   probed once).
@@ -37,8 +46,8 @@ from pathlib import Path
 import jax
 from jaxregolith.errors import InputError
 
-__all__ = ["compiler_options", "jit", "CPU_OPTIONS", "cpu_devices", "usable_cores",
-           "compile_cache_dir", "enable_compile_cache", "COMPILE_CACHE_MAX_BYTES"]
+__all__ = ["compiler_options", "jit", "CPU_OPTIONS", "OPT_LEVEL_ENV", "cpu_devices",
+           "usable_cores", "compile_cache_dir", "enable_compile_cache", "COMPILE_CACHE_MAX_BYTES"]
 
 #: The persistent compilation cache's size limit (JAX evicts the least recently used entries
 #: beyond it); a CPU-scale dig writes ~5 step executables of a few MB each.
@@ -48,15 +57,31 @@ COMPILE_CACHE_MAX_BYTES = 2 << 30
 CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": "", "xla_cpu_use_fusion_emitters": False}
 
 
-@functools.cache
+#: The environment variable naming the engine's LLVM optimization level (0-3; unset: XLA's).
+OPT_LEVEL_ENV = "JAXREGOLITH_XLA_OPT_LEVEL"
+
+
 def compiler_options() -> dict | None:
-    """The compile options for the current default backend (None: XLA's defaults)."""
-    if os.environ.get("JAXREGOLITH_XLA_DEFAULTS", "") not in ("", "0"):
+    """The compile options for the current default backend (None: XLA's defaults), with the
+    optimization level of ``JAXREGOLITH_XLA_OPT_LEVEL`` where it is set (read at each call)."""
+    return _options(os.environ.get("JAXREGOLITH_XLA_DEFAULTS", ""),
+                    os.environ.get(OPT_LEVEL_ENV, "").strip())
+
+
+@functools.cache
+def _options(defaults: str, level: str) -> dict | None:
+    if level and level not in ("0", "1", "2", "3"):
+        raise InputError(f"{OPT_LEVEL_ENV} = {level!r} must be 0, 1, 2 or 3 (LLVM's "
+                         "optimization level of the DEM's programs; unset: XLA's default, 3)")
+    if defaults not in ("", "0"):
         return None
     if jax.default_backend() != "cpu":
         return None
+    wanted = dict(CPU_OPTIONS)
+    if level:
+        wanted["xla_backend_optimization_level"] = int(level)
     known = {}
-    for key, value in CPU_OPTIONS.items():
+    for key, value in wanted.items():
         try:
             jax.jit(lambda x: x + 1.0, compiler_options={key: value}).lower(1.0).compile()
         except Exception:  # an XLA without this option: keep its default
@@ -65,19 +90,27 @@ def compiler_options() -> dict | None:
     return known or None
 
 
+#: forget the probed options (tests that change the backend's answers)
+compiler_options.cache_clear = _options.cache_clear
+
+
 class _LazyJit:
-    """``jax.jit(fun, compiler_options=compiler_options(), **kwargs)``, built at first use."""
+    """``jax.jit(fun, compiler_options=compiler_options(), **kwargs)``, built at first use, and
+    again for other options (another ``JAXREGOLITH_XLA_OPT_LEVEL``)."""
 
     def __init__(self, fun, kwargs):
         self._fun = fun
         self._kwargs = kwargs
-        self._jitted = None
+        self._jitted = {}
         functools.update_wrapper(self, fun)
 
     def _get(self):
-        if self._jitted is None:
-            self._jitted = jax.jit(self._fun, compiler_options=compiler_options(), **self._kwargs)
-        return self._jitted
+        opts = compiler_options()
+        key = None if opts is None else tuple(sorted(opts.items()))
+        jitted = self._jitted.get(key)
+        if jitted is None:
+            jitted = self._jitted[key] = jax.jit(self._fun, compiler_options=opts, **self._kwargs)
+        return jitted
 
     def __call__(self, *args, **kwargs):
         return self._get()(*args, **kwargs)
@@ -87,8 +120,9 @@ class _LazyJit:
 
     def _cache_size(self) -> int:
         """How many compiled versions the jitted function holds (0 before its first call):
-        ``jax.jit``'s own count, for one-compile-per-shape tests."""
-        return 0 if self._jitted is None else self._jitted._cache_size()
+        ``jax.jit``'s own count, summed over the option sets it was built for, for
+        one-compile-per-shape tests."""
+        return sum(j._cache_size() for j in self._jitted.values())
 
 
 def jit(fun=None, **kwargs):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxregolith import _xla
+from jaxregolith.errors import InputError
 from jaxregolith.dem import Box
 
 
@@ -28,6 +29,7 @@ def test_wrap_maps_into_half_open_box(dtype):
 def test_compiler_options_cpu_and_opt_out(monkeypatch):
     _xla.compiler_options.cache_clear()
     try:
+        monkeypatch.delenv(_xla.OPT_LEVEL_ENV, raising=False)
         if jax.default_backend() == "cpu":
             assert _xla.compiler_options() == _xla.CPU_OPTIONS
         monkeypatch.setenv("JAXREGOLITH_XLA_DEFAULTS", "1")
@@ -36,6 +38,29 @@ def test_compiler_options_cpu_and_opt_out(monkeypatch):
     finally:
         monkeypatch.delenv("JAXREGOLITH_XLA_DEFAULTS", raising=False)
         _xla.compiler_options.cache_clear()
+
+
+def test_the_engine_s_optimization_level_is_read_at_each_call(monkeypatch):
+    """JAXREGOLITH_XLA_OPT_LEVEL adds LLVM's level to the options; a jit of the engine's keeps
+    one compiled program per level, and the same function gives the same numbers at both."""
+    if jax.default_backend() != "cpu":
+        pytest.skip("the options are the CPU backend's")
+    f = _xla.jit(lambda x: jnp.sin(x) * x + 1.0)
+    x = jnp.linspace(0.0, 1.0, 7)
+    values = []
+    for level in ("0", "3"):
+        monkeypatch.setenv(_xla.OPT_LEVEL_ENV, level)
+        assert _xla.compiler_options() == {**_xla.CPU_OPTIONS,
+                                           "xla_backend_optimization_level": int(level)}
+        values.append(np.asarray(f(x)))
+    assert f._cache_size() == 2
+    np.testing.assert_allclose(values[0], values[1], rtol=1e-15)
+    monkeypatch.setenv(_xla.OPT_LEVEL_ENV, "3")
+    f(x)
+    assert f._cache_size() == 2  # the level seen before: its program, not a new one
+    monkeypatch.setenv(_xla.OPT_LEVEL_ENV, "fast")
+    with pytest.raises(InputError, match="JAXREGOLITH_XLA_OPT_LEVEL = 'fast' must be 0, 1, 2 or 3"):
+        _xla.compiler_options()
 
 
 def test_lazy_jit_keeps_static_arguments_and_lowering():

@@ -11,6 +11,10 @@ import pytest
 from jaxregolith import dem
 from jaxregolith.dem.validate import RADIUS, _lattice, uniform_params
 
+# the engine's programs at LLVM level 3 (tests/conftest.py): the tolerances here are the
+# agreement measured at the engine's production level
+pytestmark = pytest.mark.engine_opt_level(3)
+
 SIDE = 0.0105
 BOX = dem.Box((0, 0, 0), (SIDE, SIDE, 0.03), (True, True, False))
 

@@ -21,7 +21,9 @@ from jaxregolith.io.materials import read_materials
 
 # the tiny dig's group (tests/scenes/test_excavation_tiny.py): this module's dig test reads the
 # same shared sweep, which a worker of its own would wait for while the other computes it
-pytestmark = pytest.mark.xdist_group("tiny-dig")
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = [pytest.mark.xdist_group("tiny-dig"), pytest.mark.engine_opt_level(3)]
 
 NAMES = ("surface_energy",)
 #: The fit loop's test problem: a curve of M angles from R pours, T_rj = A_j x^B (1 + E_rj),

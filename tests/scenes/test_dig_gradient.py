@@ -17,7 +17,9 @@ from jaxregolith.scenes.bed_cache import prepare_bed
 from jaxregolith.scenes.dig import setup_rig
 
 # one xdist worker runs this module whole (--dist loadgroup): the dig is run forward once
-pytestmark = pytest.mark.xdist_group("dig-gradient")
+# the engine's programs at LLVM level 3 (tests/conftest.py): the tolerances here are the
+# agreement measured at the engine's production level
+pytestmark = [pytest.mark.xdist_group("dig-gradient"), pytest.mark.engine_opt_level(3)]
 
 #: Steps of the window: a few contact times, where one trajectory's derivative is still
 #: smooth at the finite differences' step (rolling friction's cap makes the torque kinked at

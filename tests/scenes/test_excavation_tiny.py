@@ -31,7 +31,9 @@ from jaxregolith.scenes.dig import run_sweep
 
 # one xdist worker runs each of these modules whole (--dist loadgroup): their fixtures are
 # a minute or more each, computed once and not waited for by the other worker
-pytestmark = pytest.mark.xdist_group("tiny-dig")
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = [pytest.mark.xdist_group("tiny-dig"), pytest.mark.engine_opt_level(3)]
 
 ENTRY = 10.0
 

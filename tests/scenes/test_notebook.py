@@ -6,6 +6,10 @@ from pathlib import Path
 
 import pytest
 
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = pytest.mark.engine_opt_level(3)
+
 NOTEBOOKS = Path(__file__).resolve().parents[2] / "notebooks"
 
 

@@ -14,7 +14,9 @@ from jaxregolith.scenes import penetration as pen
 from jaxregolith.scenes.penetration_files import table4, write_penetration_outputs
 
 # one xdist worker runs this module whole (--dist loadgroup): the bed is poured once
-pytestmark = pytest.mark.xdist_group("tiny-penetration")
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = [pytest.mark.xdist_group("tiny-penetration"), pytest.mark.engine_opt_level(3)]
 
 #: A small cone in a tiny bed: 12 mm base, 60 deg, pushed 15 mm deep at 0.1 m/s.
 SPEC = pen.PenetrationSpec(scale="tiny", bulk_density=1350.0, base_diameter=0.012,

@@ -8,6 +8,10 @@ import pytest
 from jaxregolith.cli import main
 from jaxregolith.scenes import repose
 
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = pytest.mark.engine_opt_level(3)
+
 
 def _cone_of_spheres(angle_deg, height=0.05, r=1e-3, seed=0):
     """Spheres resting on a cone h(rho) = height - rho tan(angle), filled below it."""

@@ -22,7 +22,9 @@ from jaxregolith.scenes.mohr_coulomb import fit_envelope
 
 # one xdist worker runs each of these modules whole (--dist loadgroup): their fixtures are
 # a minute or more each, computed once and not waited for by the other worker
-pytestmark = pytest.mark.xdist_group("tiny-shear")
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = [pytest.mark.xdist_group("tiny-shear"), pytest.mark.engine_opt_level(3)]
 
 SPEC = shear.ShearSpec(scale="tiny", bulk_density=1350.0, normal_stresses=(300.0, 1000.0),
                        height_d=4.0, travel_fraction=0.03, inertial_number=3e-3)

@@ -11,6 +11,10 @@ from jaxregolith.io.mesh import write_mesh
 from jaxregolith.scenes.scene_file import read_scene, scene_to_dict, write_scene
 from jaxregolith.scenes.tool_scene import run_tool_scene
 
+# the engine's programs at LLVM level 3 (tests/conftest.py): this module's scenes run long enough
+# that running, not compiling, is most of its time
+pytestmark = pytest.mark.engine_opt_level(3)
+
 SCENE = """kind = "tool"
 scale = "tiny"
 gravity = "earth"

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxregolith import _xla
 from jaxregolith.dem.driver import grow_lists
 from jaxregolith.dem.integrate import rollout
 from jaxregolith.dem.state import OK
@@ -60,9 +61,11 @@ def _mean_torque(state, params, cfg, walls, names, values, n_steps, every):
                                                  final.bad_step)
 
 
-_value = jax.jit(_mean_torque, static_argnames=("cfg", "names", "n_steps", "every"))
-_value_and_grad = jax.jit(jax.value_and_grad(_mean_torque, argnums=5, has_aux=True),
-                          static_argnames=("cfg", "names", "n_steps", "every"))
+# compiled with the engine's options (jaxregolith._xla), as its own rollouts are: the same
+# step's arithmetic, and the same optimization level where JAXREGOLITH_XLA_OPT_LEVEL sets one
+_value = _xla.jit(_mean_torque, static_argnames=("cfg", "names", "n_steps", "every"))
+_value_and_grad = _xla.jit(jax.value_and_grad(_mean_torque, argnums=5, has_aux=True),
+                           static_argnames=("cfg", "names", "n_steps", "every"))
 
 
 @dataclass

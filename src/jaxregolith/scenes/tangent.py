@@ -17,6 +17,7 @@ from dataclasses import replace
 import jax
 import jax.numpy as jnp
 
+from jaxregolith import _xla
 from jaxregolith.dem.integrate import rollout
 from jaxregolith.errors import InputError
 
@@ -91,4 +92,5 @@ def stretch(state, tangent, params, cfg, walls, names, values, n_steps, observe)
     return seen, t_seen, t_final, aux
 
 
-stretch_jit = jax.jit(stretch, static_argnames=("cfg", "names", "n_steps", "observe"))
+# compiled with the engine's options (jaxregolith._xla), as its own rollouts are
+stretch_jit = _xla.jit(stretch, static_argnames=("cfg", "names", "n_steps", "observe"))
